@@ -1,0 +1,1 @@
+"""Mission format: YAML source with locations, guard language, schema and validation."""

@@ -1,0 +1,92 @@
+"""The rig plugin protocol: what the engine needs from a simulated or real testbed.
+
+Lifecycle (one `Rig` serves a batch of N vehicles stepped in lockstep):
+  connect(batch, seeds) -> preflight() -> [load(vehicles, gains) -> reset(vehicles) -> step()...]
+  -> close().
+`step` advances one control tick (1 / control rate) for the whole batch and writes the rig-owned
+rows of `signals` (see `esm.signals.RIG_SIGNALS`) in place; it returns the rare events
+(tracking lost, link lost, ...) that the mission's `on:` transitions react to.
+A real vehicle is a batch of one whose `step` blocks until its next control period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+class Activity(IntEnum):
+    """What a leaf state asks the vehicle to do; the rig's controller acts on it."""
+
+    IDLE = 0  # motors off, on the floor, waiting
+    ARM = 1  # motors armed at idle PWM
+    CLIMB = 2  # take off towards the setpoint
+    TRACK = 3  # closed-loop tracking of the setpoint
+    LAND = 4  # descend and touch down
+    MOTORS_OFF = 5  # cut motors immediately
+    RESET = 6  # return to the start pose (centre of the arena, yaw within the reset tolerance)
+
+
+#: rig events a mission may name in `on:` transitions
+RIG_EVENTS: dict[str, str] = {
+    "tracking_lost": "the position tracker lost the vehicle (e.g. LED obscured)",
+    "link_lost": "the data link to the vehicle dropped",
+    "invalid_sensor": "a sensor reported invalid data",
+    "operator_abort": "the operator pressed abort",
+    "reset_done": "the vehicle is back at its start pose",
+}
+
+
+@dataclass
+class Commands:
+    """Per-vehicle commands for one tick (N = batch size).
+
+    activity: (N,) int8 `Activity` values; setpoint: (4, N) float64 rows n_sp, e_sp, h_sp [m] and
+    yaw_sp [rad] (already rate limited); scoring: (N,) bool, fitness accumulates where true;
+    running: (N,) bool, false for vehicles whose run has ended (the rig may skip them).
+    """
+
+    activity: np.ndarray
+    setpoint: np.ndarray
+    scoring: np.ndarray
+    running: np.ndarray
+
+
+@dataclass(frozen=True)
+class RigEvent:
+    vehicle: int
+    name: str
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class RigCapabilities:
+    max_batch: int
+    realtime: bool
+    events: tuple[str, ...] = field(default_factory=tuple)
+
+
+@runtime_checkable
+class Rig(Protocol):
+    capabilities: RigCapabilities
+
+    def connect(self, batch: int, seeds: np.ndarray) -> None:
+        """Open the rig for `batch` vehicles; `seeds: (batch,) int64` fix each noise stream."""
+
+    def preflight(self) -> list[str]:
+        """Check the rig is ready; return problems (empty when ready)."""
+
+    def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None:
+        """Load controllers: `vehicles: (M,) int`, `gains: (M, 18) float64` (see esm.control)."""
+
+    def reset(self, vehicles: np.ndarray) -> None:
+        """Put `vehicles` back at the start pose, landed and disarmed."""
+
+    def step(self, commands: Commands, signals: np.ndarray, dt_s: float) -> list[RigEvent]:
+        """Advance one tick; write rig rows of `signals: (N_SIGNALS, N)`; return events."""
+
+    def close(self) -> None:
+        """Release the rig."""
