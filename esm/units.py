@@ -40,6 +40,13 @@ class Dimension:
     def dimensionless(self) -> bool:
         return not any(self.exps)
 
+    @property
+    def name(self) -> str:
+        """A human name such as `length (m)` or `m^2/s (m^2/s)` for unnamed dimensions."""
+        if self.dimensionless:
+            return "dimensionless number"
+        return f"{_NAMES[self]} ({self})" if self in _NAMES else str(self)
+
     def __str__(self) -> str:
         if self.dimensionless:
             return "dimensionless"
@@ -60,6 +67,20 @@ ACCELERATION = VELOCITY / TIME
 ANGULAR_RATE = ANGLE / TIME
 FREQUENCY = DIMENSIONLESS / TIME
 FORCE = MASS * ACCELERATION
+
+_NAMES: dict[Dimension, str] = {
+    DIMENSIONLESS: "dimensionless",
+    LENGTH: "length",
+    MASS: "mass",
+    TIME: "time",
+    CURRENT: "current",
+    ANGLE: "angle",
+    VELOCITY: "velocity",
+    ACCELERATION: "acceleration",
+    ANGULAR_RATE: "angular rate",
+    FREQUENCY: "frequency",
+    FORCE: "force",
+}
 
 #: unit symbol -> (factor to SI, dimension)
 UNITS: dict[str, tuple[float, Dimension]] = {
@@ -140,5 +161,5 @@ def parse_quantity(text: str | float | int, expected: Dimension | None = None) -
         factor, dim = parse_unit(match.group(2))
         q = Quantity(float(match.group(1)) * factor, dim)
     if expected is not None and q.dim != expected:
-        raise UnitError(f"expected a quantity of {expected}, got {text!r} ({q.dim})")
+        raise UnitError(f"expected {expected.name}, got {text!r}: {q.dim.name}")
     return q
