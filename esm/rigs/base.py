@@ -1,7 +1,8 @@
 """The rig plugin protocol: what the engine needs from a simulated or real testbed.
 
 Lifecycle (one `Rig` serves a batch of N vehicles stepped in lockstep):
-  connect(batch, seeds) -> preflight() -> [load(vehicles, gains) -> reset(vehicles) -> step()...]
+  connect(batch, seeds) -> preflight() -> configure_stage(...) ->
+  [load(vehicles, gains) -> reset(vehicles) -> step()...]
   -> close().
 `step` advances one control tick (1 / control rate) for the whole batch and writes the rig-owned
 rows of `signals` (see `esm.signals.RIG_SIGNALS`) in place; it returns the rare events
@@ -45,7 +46,8 @@ class Commands:
     """Per-vehicle commands for one tick (N = batch size).
 
     activity: (N,) int8 `Activity` values; setpoint: (4, N) float64 rows n_sp, e_sp, h_sp [m] and
-    yaw_sp [rad] (already rate limited); scoring: (N,) bool, fitness accumulates where true;
+    yaw_sp [rad] (already rate limited); scoring: (N,) bool, fitness accumulates where true and
+    restarts from zero where it turns true (a new attempt);
     running: (N,) bool, false for vehicles whose run has ended (the rig may skip them).
     """
 
@@ -78,6 +80,11 @@ class Rig(Protocol):
 
     def preflight(self) -> list[str]:
         """Check the rig is ready; return problems (empty when ready)."""
+
+    def configure_stage(self, tether_length_m: float, attach_below_centre_m: float,
+                        fitness_limits: np.ndarray) -> None:
+        """Set the active tether and the Appendix A limits `(14,)` float64 (order of
+        `esm.mission.schema.FitnessLimits`) before a stage is flown."""
 
     def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None:
         """Load controllers: `vehicles: (M,) int`, `gains: (M, 18) float64` (see esm.control)."""

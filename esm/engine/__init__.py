@@ -1,0 +1,1 @@
+"""The batched hierarchical state-machine engine: clocks, records, lockstep stepping."""

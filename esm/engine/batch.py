@@ -1,0 +1,310 @@
+"""Batched lockstep engine: N vehicles, one state-machine model each, guards vectorised.
+
+Per tick (all numpy, Python work independent of N):
+  1. the rig steps every vehicle and writes its signal rows; events come back as a list;
+  2. the engine writes its rows: times, rate-limited setpoints, tracking errors;
+  3. every transition that applies in some occupied leaf is evaluated for the whole batch
+     (`Guard.evaluate`: (N_SIGNALS, N) -> (N,) bool); `on:` transitions read this tick's events;
+  4. for each vehicle where one holds, the first in precedence order (outermost state first,
+     then written order) fires as a `transitions` trigger. Events are rare (~10 per flight).
+A vehicle fires at most one transition per tick. Entering a state starts its `t_state` clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from esm.engine.clock import Clock, SimClock
+from esm.engine.machine import VehicleModel, build_machine
+from esm.engine.records import Attempt, Outcome, VehicleRecord
+from esm.mission.guards import Guard, compile_guard
+from esm.mission.load import LoadedMission
+from esm.mission.schema import Action, Record, Setpoint
+from esm.mission.tree import Kind, StateTree, TransitionNode, Trigger
+from esm.rigs.base import Activity, Commands, Rig
+from esm.signals import INDEX, N_SIGNALS
+
+_I = INDEX
+_POS = slice(_I["n"], _I["h"] + 1)
+_SP = slice(_I["n_sp"], _I["yaw_sp"] + 1)
+_SP_POS = slice(_I["n_sp"], _I["h_sp"] + 1)
+_ERR_POS = slice(_I["err_n"], _I["err_h"] + 1)
+_BIG = np.iinfo(np.int32).max
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(x), np.cos(x))
+
+
+@dataclass
+class _Plan:
+    """The transitions to evaluate while a given set of leaves is occupied."""
+
+    ids: np.ndarray  # (G_act,) global transition ids
+    applies: np.ndarray  # (n_leaves, G_act) bool
+    rank: np.ndarray  # (n_leaves, G_act) int32 precedence, _BIG where not applicable
+    plain: list[tuple[int, Guard]]  # guards that do not read t_state
+    timed: list[tuple[int, list[tuple[int, Guard]]]]  # (owner depth, guards reading t_state)
+    events: list[tuple[int, str]]
+    held: np.ndarray  # (G_act, N) bool scratch
+
+
+class BatchEngine:
+    """Runs one mission stage for a batch of vehicles on a rig."""
+
+    def __init__(self, loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
+                 clock: Clock | None = None):
+        self.loaded = loaded
+        self.tree: StateTree = loaded.tree(stage)
+        mission = loaded.mission
+        self.stage = self.tree.stage
+        self.rig = rig
+        self.n = batch
+        self.dt_s = 1.0 / mission.control_rate
+        self.clock = clock or SimClock(self.dt_s)
+        self.max_duration_s = mission.max_duration
+        wps = mission.waypoint_sets[self.stage.waypoints]
+        rl = wps.rate_limits
+        self._slew = (np.array([rl.ne, rl.ne, rl.h, rl.yaw]) * self.dt_s)[:, None]
+        self._first_waypoint = np.array(self.tree.waypoints[0]) if self.tree.waypoints else np.zeros(4)
+        tether = mission.tethers[self.stage.tether]
+        self.tether_length_m = tether.length
+        limits = np.array(list(mission.fitness.model_dump().values()), dtype=np.float64)
+        rig.configure_stage(tether.length, tether.attach_below_centre, limits)
+
+        self.transitions: list[TransitionNode] = [t for s in self.tree.states.values() for t in s.transitions]
+        cache: dict[str, Guard] = {}
+        self._guards: list[Guard | None] = []
+        for tr in self.transitions:
+            if tr.guard is None or tr.trigger is Trigger.ON:
+                self._guards.append(None)
+            else:
+                self._guards.append(cache.get(tr.guard) or cache.setdefault(tr.guard, compile_guard(tr.guard)))
+        self.leaves = self.tree.leaves
+        self._leaf_id = {p: i for i, p in enumerate(self.leaves)}
+        g_count = len(self.transitions)
+        index_of = {id(t): g for g, t in enumerate(self.transitions)}
+        self._rank = np.full((len(self.leaves), g_count), _BIG, np.int32)
+        for i, leaf in enumerate(self.leaves):
+            for r, tr in enumerate(self.tree.transitions_for(leaf)):
+                self._rank[i, index_of[id(tr)]] = r
+        self._owner_depth = [self.tree.states[t.owner].depth for t in self.transitions]
+        self._activity = np.array([self.tree.states[p].activity or Activity.IDLE for p in self.leaves], np.int8)
+        self._final = np.array([self.tree.states[p].kind is Kind.FINAL for p in self.leaves])
+        self._depth_max = max(s.depth for s in self.tree.states.values()) + 1
+        self._plans: dict[tuple[int, ...], _Plan] = {}
+
+        n = batch
+        self.values = np.zeros((N_SIGNALS, n))
+        self.values[_I["tether_length"]] = self.tether_length_m
+        self.target = np.zeros((4, n))
+        self.entered_at = np.zeros((n, self._depth_max))
+        self.attempt_start = np.zeros(n)
+        self.leaf = np.full(n, -1, np.int64)
+        self.running = np.ones(n, bool)
+        self.commands = Commands(activity=np.zeros(n, np.int8), setpoint=self.values[_SP],
+                                 scoring=np.zeros(n, bool), running=self.running)
+        self._events = {name: np.zeros(n, bool) for name in {t.event for t in self.transitions if t.event}}
+        self._raised: list[str] = []
+        self.records = [VehicleRecord(v) for v in range(n)]
+        self.models = [VehicleModel(v) for v in range(n)]
+        self.machine = build_machine(self.tree, self.transitions, self.models, self._on_enter, self._on_exit)
+        self.ticks = 0
+        self.transitions_fired = 0
+
+    # -- lifecycle -------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        for model in self.models:
+            model.trigger("start")
+
+    def run(self, max_s: float | None = None) -> list[VehicleRecord]:
+        """Step until every vehicle is in a final state or `max_s` (default: the mission's)."""
+        self.start()
+        limit = max_s if max_s is not None else self.max_duration_s
+        while self.running.any() and self.clock.now_s < limit:
+            self.tick()
+        self.finish()
+        return self.records
+
+    def finish(self) -> None:
+        for v in np.flatnonzero(self.running):
+            rec = self.records[v]
+            if rec.attempts and rec.attempts[-1].outcome is None:
+                self._close_attempt(v, Outcome.UNFINISHED, "max_duration")
+            rec.end_s = self.clock.now_s
+
+    # -- one tick --------------------------------------------------------------------------------
+
+    def tick(self) -> None:
+        events = self.rig.step(self.commands, self.values, self.dt_s)
+        now = self.clock.tick()
+        self.ticks += 1
+        v = self.values
+        v[_I["t_mission"]] = now
+        np.subtract(now, self.attempt_start, out=v[_I["t_attempt"]])
+        self._slew_setpoints()
+        np.subtract(v[_SP_POS], v[_POS], out=v[_ERR_POS])
+        v[_I["err_yaw"]] = _wrap(v[_I["yaw_sp"]] - v[_I["yaw"]])
+        np.hypot(v[_I["err_n"]], v[_I["err_e"]], out=v[_I["err_pos"]])
+        for ev in events:
+            self.records[ev.vehicle].events.append((now, ev.name))
+            flags = self._events.get(ev.name)
+            if flags is not None:
+                flags[ev.vehicle] = True
+                self._raised.append(ev.name)
+        self._evaluate_and_fire(now)
+        for name in self._raised:
+            self._events[name][:] = False
+        self._raised.clear()
+
+    def _slew_setpoints(self) -> None:
+        sp = self.values[_SP]
+        step = self.target - sp
+        step[3] = _wrap(step[3])
+        np.clip(step, -self._slew, self._slew, out=step)
+        sp += step
+        sp[3] = _wrap(sp[3])
+
+    def _plan(self) -> _Plan:
+        occupied = tuple(np.unique(self.leaf[self.running]).tolist())
+        plan = self._plans.get(occupied)
+        if plan is None:
+            rank = self._rank[list(occupied)] if occupied else self._rank[:0]
+            ids = np.flatnonzero((rank < _BIG).any(0)) if occupied else np.zeros(0, np.int64)
+            plain, timed, events = [], {}, []
+            for local, g in enumerate(ids):
+                tr, guard = self.transitions[g], self._guards[g]
+                if tr.trigger is Trigger.ON:
+                    events.append((local, tr.event))
+                elif "t_state" in guard.signals:
+                    timed.setdefault(self._owner_depth[g], []).append((local, guard))
+                else:
+                    plain.append((local, guard))
+            full_rank = self._rank[:, ids]
+            plan = _Plan(ids, full_rank < _BIG, full_rank, plain, sorted(timed.items()), events,
+                         np.zeros((len(ids), self.n), bool))
+            self._plans[occupied] = plan
+        return plan
+
+    def _evaluate_and_fire(self, now: float) -> None:
+        plan = self._plan()
+        if not len(plan.ids):
+            return
+        v, held = self.values, plan.held
+        for local, guard in plan.plain:
+            held[local] = guard.evaluate(v)
+        t_state = v[_I["t_state"]]
+        for depth, guards in plan.timed:
+            np.subtract(now, self.entered_at[:, depth], out=t_state)
+            for local, guard in guards:
+                held[local] = guard.evaluate(v)
+        for local, name in plan.events:
+            held[local] = self._events[name]
+        leaf = np.where(self.leaf >= 0, self.leaf, 0)
+        candidate = held.T & plan.applies[leaf]
+        candidate &= self.running[:, None]
+        if not candidate.any():
+            return
+        firing = np.flatnonzero(candidate.any(1))
+        best = np.where(candidate[firing], plan.rank[leaf[firing]], _BIG).argmin(1)
+        for vehicle, local in zip(firing.tolist(), best.tolist(), strict=True):
+            self._fire(vehicle, int(plan.ids[local]), now)
+
+    def _fire(self, vehicle: int, g: int, now: float) -> None:
+        tr = self.transitions[g]
+        if tr.record is not None:
+            outcome = Outcome(tr.record.value)
+            self._close_attempt(vehicle, outcome, tr.reason)
+        self.transitions_fired += 1
+        self.models[vehicle].trigger(f"t{g}")
+
+    # -- callbacks from transitions -----------------------------------------------------------------
+
+    def _on_enter(self, vehicle: int, path: str) -> None:
+        now = self.clock.now_s
+        node = self.tree.states[path]
+        self.records[vehicle].entered.append((now, path))
+        self.entered_at[vehicle, node.depth] = now
+        for action in node.entry:
+            self._act(vehicle, action, now)
+        if node.kind is not Kind.COMPOUND:
+            leaf = self._leaf_id[path]
+            self.leaf[vehicle] = leaf
+            self.commands.activity[vehicle] = self._activity[leaf]
+            if self._final[leaf]:
+                self.running[vehicle] = False
+                self.records[vehicle].final_state = path
+                self.records[vehicle].end_s = now
+
+    def _on_exit(self, vehicle: int, path: str) -> None:
+        for action in self.tree.states[path].exit:
+            self._act(vehicle, action, self.clock.now_s)
+
+    def _act(self, vehicle: int, action: Action, now: float) -> None:
+        v = self.values
+        if action.setpoint is not None:
+            sp = action.setpoint
+            if sp == "here":
+                here = np.array([v[_I["n"], vehicle], v[_I["e"], vehicle], v[_I["h"], vehicle],
+                                 v[_I["yaw"], vehicle]])
+                self.target[:, vehicle] = here
+                v[_SP, vehicle] = here
+            elif sp == "start":
+                self.target[:, vehicle] = self._first_waypoint
+            elif isinstance(sp, Setpoint):
+                self.target[:, vehicle] = (sp.n, sp.e, sp.h, math.remainder(sp.yaw, 2 * math.pi))
+        elif action.score == "start":
+            self.commands.scoring[vehicle] = True
+            v[_I["scoring"], vehicle] = 1.0
+            self.attempt_start[vehicle] = now
+            self.records[vehicle].attempts.append(Attempt(start_s=now))
+        elif action.score == "stop":
+            if self.commands.scoring[vehicle]:
+                attempt = self.records[vehicle].attempts[-1]
+                attempt.fitness = float(v[_I["fitness"], vehicle])
+            self.commands.scoring[vehicle] = False
+            v[_I["scoring"], vehicle] = 0.0
+        elif action.retries == "increment":
+            v[_I["retries"], vehicle] += 1
+        elif action.retries == "clear":
+            v[_I["retries"], vehicle] = 0
+
+    def _close_attempt(self, vehicle: int, outcome: Outcome, reason: str | None) -> None:
+        now = self.clock.now_s
+        attempts = self.records[vehicle].attempts
+        if not attempts or attempts[-1].outcome is not None:
+            attempts.append(Attempt(start_s=now, scored=False))
+        attempt = attempts[-1]
+        attempt.end_s = now
+        attempt.outcome = outcome
+        attempt.reason = reason
+        attempt.fitness = float(self.values[_I["fitness"], vehicle]) if self.commands.scoring[vehicle] else attempt.fitness
+        if outcome is Outcome.ERRONEOUS:
+            attempt.scored = False
+            attempt.fitness = 0.0
+
+
+def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
+              seeds: Sequence[int] | None = None, clock: Clock | None = None,
+              max_s: float | None = None) -> list[VehicleRecord]:
+    """Connect `rig` for `batch` vehicles, run the mission stage to the end, close the rig."""
+    seeds_arr = np.asarray(seeds if seeds is not None else range(batch), dtype=np.int64)
+    rig.connect(batch, seeds_arr)
+    try:
+        problems = rig.preflight()
+        if problems:
+            from esm.errors import EsmError
+
+            raise EsmError("rig preflight failed: " + "; ".join(problems))
+        engine = BatchEngine(loaded, rig, batch, stage=stage, clock=clock)
+        return engine.run(max_s)
+    finally:
+        rig.close()
+
+
+__all__ = ["BatchEngine", "Record", "run_batch"]
