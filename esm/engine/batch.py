@@ -200,7 +200,8 @@ class BatchEngine:
             held[local] = guard.evaluate(v)
         t_state = v[_I["t_state"]]
         for depth, guards in plan.timed:
-            np.subtract(now, self.entered_at[:, depth], out=t_state)
+            # +1 ns: `after: 10 s` fires on the tick where 10 s have passed despite float rounding
+            np.subtract(now + 1e-9, self.entered_at[:, depth], out=t_state)
             for local, guard in guards:
                 held[local] = guard.evaluate(v)
         for local, name in plan.events:

@@ -50,13 +50,16 @@ def load_mission(path: str | Path) -> LoadedMission:
     try:
         mission = Mission.model_validate(source.data)
     except ValidationError as exc:
-        raise EsmError(_pydantic_problems(exc, source)) from None
+        from esm.mission.validate import raw_guard_problems
+
+        raise EsmError(_dedupe(_pydantic_problems(exc, source) + raw_guard_problems(source))) from None
     from esm.mission.validate import validate_mission
 
     problems: list[Problem] = []
     trees = {stage.name: build_tree(mission, stage, problems) for stage in mission.experiment.stages}
     problems = [_locate(p, source) for p in problems]
-    problems += validate_mission(mission, trees, source)
+    # unresolved targets make reachability reports noise: list those first, the rest after a fix
+    problems += validate_mission(mission, trees, source, structure_ok=not problems)
     if problems:
         raise EsmError(_dedupe(problems))
     return LoadedMission(path, mission, source, trees, files)

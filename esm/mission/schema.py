@@ -61,6 +61,21 @@ Fraction = _quantity(DIMENSIONLESS, "25 %", positive=True)
 Current = _quantity(CURRENT, "20 A", positive=True)
 
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$", max_length=64)]
+RigName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$", max_length=64)]
+
+
+def _activity(value: Any) -> Any:
+    if isinstance(value, str):
+        try:
+            return Activity[value.upper()]
+        except KeyError:
+            names = ", ".join(a.name.lower() for a in Activity)
+            raise ValueError(f"unknown activity '{value}'; expected one of: {names}") from None
+    raise ValueError(f"expected an activity name, got {value!r}")
+
+
+ActivityName = Annotated[Activity, BeforeValidator(_activity),
+                         WithJsonSchema({"enum": [a.name.lower() for a in Activity]})]
 
 
 class Strict(BaseModel):
@@ -227,14 +242,14 @@ class Legs(Strict):
     waypoints: Name | Literal["stage"] = "stage"
     to: str
     record: Record | None = Record.COMPLETED
-    activity: Activity = Activity.TRACK
+    activity: ActivityName = Activity.TRACK
 
 
 class State(Strict):
     """A leaf (`activity`), a compound state (`states` + `initial`), generated `legs`, or `final`."""
 
     doc: str | None = None
-    activity: Activity | None = None
+    activity: ActivityName | None = None
     initial: Name | None = None
     states: dict[Name, State] | None = None
     legs: Legs | None = None
@@ -305,7 +320,7 @@ class Mission(Strict):
 
     name: Name
     doc: str | None = None
-    rig: Name = "sim-hexacopter"
+    rig: RigName = "sim-hexacopter"
     control_rate: Rate = 250.0
     max_duration: Duration = 600.0
     waypoint_sets: dict[Name, WaypointSet] = Field(min_length=1)

@@ -142,7 +142,7 @@ def build_tree(mission: Mission, stage: Stage, problems: list[Problem] | None = 
                 node.initial = None
         elif spec.legs is not None:
             leg_set = wp_set if spec.legs.waypoints == "stage" else mission.waypoint_sets.get(spec.legs.waypoints)
-            if leg_set is None:
+            if leg_set is None and spec.legs.waypoints != "stage":
                 problems.append(Problem(None, _dotted((*fpath, "legs", "waypoints")),
                                         f"unknown waypoint set '{spec.legs.waypoints}'; "
                                         + known_list(mission.waypoint_sets)))
@@ -205,7 +205,9 @@ def _expand_legs(node: StateNode, spec: State, waypoints: list, hold_s: float,
     for k, (n_m, e_m, h_m, yaw_rad) in enumerate(waypoints):
         path = f"{node.path}{SEPARATOR}leg{k + 1}"
         states[path] = StateNode(path, node.path, Kind.LEAF, fpath, legs.activity,
-                                 entry=[Action(setpoint=Setpoint(n=n_m, e=e_m, h=h_m, yaw=yaw_rad))])
+                                 entry=[Action.model_construct(
+                                     setpoint=Setpoint.model_construct(n=n_m, e=e_m, h=h_m, yaw=yaw_rad),
+                                     score=None, retries=None)])
         node.children.append(path)
     for here, there in zip(node.children, node.children[1:], strict=False):
         states[here].transitions.append(TransitionNode(
@@ -225,9 +227,7 @@ def _finish_legs(node: StateNode, spec: State, hold_s: float, states: dict[str, 
                                 + known_list(_visible(states, node.path))))
         return
     if not node.children:
-        problems.append(Problem(None, _dotted((*node.field, "legs", "waypoints")),
-                                "the waypoint set has no rows"))
-        return
+        return  # no waypoint set resolved; reported where the set is named
     last = node.children[-1]
     states[last].transitions.append(TransitionNode(
         owner=last, trigger=Trigger.AFTER, target=target, field=fpath,

@@ -17,7 +17,8 @@ from esm.rigs.base import RIG_EVENTS
 ENVELOPE_TOLERANCE_M = 1e-9
 
 
-def validate_mission(mission: Mission, trees: dict[str, StateTree], source: Source) -> list[Problem]:
+def validate_mission(mission: Mission, trees: dict[str, StateTree], source: Source,
+                     structure_ok: bool = True) -> list[Problem]:
     problems: list[Problem] = []
     problems += _check_stages(mission, source)
     problems += _check_criteria(mission, source)
@@ -26,7 +27,8 @@ def validate_mission(mission: Mission, trees: dict[str, StateTree], source: Sour
         # guards, events and reachability are the same for every stage; report them once
         if first:
             problems += _check_transitions(tree, source)
-            problems += _check_reachability(tree, source)
+            if structure_ok:
+                problems += _check_reachability(tree, source)
             first = False
     problems += _check_waypoints(mission, source)
     return problems
@@ -37,6 +39,41 @@ def _guard_problem(source: Source, fpath: FieldPath, text: str, exc: GuardError)
     if loc is not None and source.where(fpath) is not None and fpath in source.locations:
         loc = Location(loc.path, loc.line, loc.column + exc.column)
     return Problem(loc, _dotted(fpath), f"{exc.message} in guard '{text}'")
+
+
+def raw_guard_problems(source: Source) -> list[Problem]:
+    """Guard errors found in raw data, so a file with schema errors still lists its guard errors."""
+    problems: list[Problem] = []
+    data = source.data if isinstance(source.data, dict) else {}
+
+    def check(text: object, fpath: FieldPath) -> None:
+        if isinstance(text, str):
+            try:
+                compile_guard(text)
+            except GuardError as exc:
+                problems.append(_guard_problem(source, fpath, text, exc))
+
+    criteria = data.get("criteria")
+    if isinstance(criteria, dict):
+        for name, crit in criteria.items():
+            if isinstance(crit, dict):
+                check(crit.get("when"), ("criteria", name, "when"))
+
+    def walk(states: object, fpath: FieldPath) -> None:
+        if not isinstance(states, dict):
+            return
+        for name, state in states.items():
+            if not isinstance(state, dict):
+                continue
+            transitions = state.get("transitions")
+            if isinstance(transitions, list):
+                for i, tr in enumerate(transitions):
+                    if isinstance(tr, dict):
+                        check(tr.get("when"), (*fpath, name, "transitions", i, "when"))
+            walk(state.get("states"), (*fpath, name, "states"))
+
+    walk(data.get("states"), ("states",))
+    return problems
 
 
 def _check_criteria(mission: Mission, source: Source) -> list[Problem]:

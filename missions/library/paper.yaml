@@ -165,7 +165,8 @@ states:
     activity: reset
     doc: Back to the start pose (centre of the floor, yaw within +-60 deg) for the next candidate.
     transitions:
-      - {when: landed and hypot(n, e) < 5 cm and abs(yaw) < 60 deg, to: done}
+      - when: landed and hypot(n, e) < 5 cm and abs(yaw) < 60 deg
+        to: done
       - {after: 60 s, to: gave_up, record: erroneous, reason: reset_failed}
   retry:
     doc: An erroneous attempt; it is not scored. Reset and fly the same candidate again.
@@ -182,7 +183,8 @@ states:
       recover:
         activity: reset
         transitions:
-          - {when: landed and hypot(n, e) < 5 cm and abs(yaw) < 60 deg, to: preflight}
+          - when: landed and hypot(n, e) < 5 cm and abs(yaw) < 60 deg
+            to: preflight
           - {after: 60 s, to: gave_up, record: erroneous, reason: reset_failed}
   done:
     final: true
