@@ -36,8 +36,12 @@ _ERR_POS = slice(_I["err_n"], _I["err_h"] + 1)
 _BIG = np.iinfo(np.int32).max
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def _wrap(x: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.sin(x), np.cos(x))
+    """Angle wrapped to [-pi, pi] (as atan2(sin, cos), up to the sign at exactly +-pi)."""
+    return x - _TWO_PI * np.round(x * (1.0 / _TWO_PI))
 
 
 @dataclass
@@ -45,6 +49,7 @@ class _Plan:
     """The transitions to evaluate while a given set of leaves is occupied."""
 
     ids: np.ndarray  # (G_act,) global transition ids
+    single: bool  # one occupied leaf: every id applies to every running vehicle
     applies: np.ndarray  # (n_leaves, G_act) bool
     rank: np.ndarray  # (n_leaves, G_act) int32 precedence, _BIG where not applicable
     plain: list[tuple[int, Guard]]  # guards that do not read t_state
@@ -70,6 +75,8 @@ class BatchEngine:
         wps = mission.waypoint_sets[self.stage.waypoints]
         rl = wps.rate_limits
         self._slew = (np.array([rl.ne, rl.ne, rl.h, rl.yaw]) * self.dt_s)[:, None]
+        self._neg_slew = -self._slew
+        self._step = np.zeros((4, batch))
         self._first_waypoint = np.array(self.tree.waypoints[0]) if self.tree.waypoints else np.zeros(4)
         tether = mission.tethers[self.stage.tether]
         self.tether_length_m = tether.length
@@ -164,9 +171,10 @@ class BatchEngine:
 
     def _slew_setpoints(self) -> None:
         sp = self.values[_SP]
-        step = self.target - sp
+        step = np.subtract(self.target, sp, out=self._step)
         step[3] = _wrap(step[3])
-        np.clip(step, -self._slew, self._slew, out=step)
+        np.minimum(step, self._slew, out=step)
+        np.maximum(step, self._neg_slew, out=step)
         sp += step
         sp[3] = _wrap(sp[3])
 
@@ -186,7 +194,7 @@ class BatchEngine:
                 else:
                     plain.append((local, guard))
             full_rank = self._rank[:, ids]
-            plan = _Plan(ids, full_rank < _BIG, full_rank, plain, sorted(timed.items()), events,
+            plan = _Plan(ids, len(occupied) == 1, full_rank < _BIG, full_rank, plain, sorted(timed.items()), events,
                          np.zeros((len(ids), self.n), bool))
             self._plans[occupied] = plan
         return plan
@@ -206,11 +214,17 @@ class BatchEngine:
                 held[local] = guard.evaluate(v)
         for local, name in plan.events:
             held[local] = self._events[name]
+        if plan.single:  # lockstep fast path: nothing to mask when all share one leaf
+            if not held.any():
+                return
+            candidate = held.T & self.running[:, None]
+        else:
+            leaf = np.where(self.leaf >= 0, self.leaf, 0)
+            candidate = held.T & plan.applies[leaf]
+            candidate &= self.running[:, None]
+            if not candidate.any():
+                return
         leaf = np.where(self.leaf >= 0, self.leaf, 0)
-        candidate = held.T & plan.applies[leaf]
-        candidate &= self.running[:, None]
-        if not candidate.any():
-            return
         firing = np.flatnonzero(candidate.any(1))
         best = np.where(candidate[firing], plan.rank[leaf[firing]], _BIG).argmin(1)
         for vehicle, local in zip(firing.tolist(), best.tolist(), strict=True):

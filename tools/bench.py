@@ -1,0 +1,108 @@
+"""Benchmarks. `python tools/bench.py engine --json` prints per-tick engine cost.
+
+engine: N vehicles hover in leg 1 of missions/ose.yaml with every paper criterion active; the
+rig is a constant-signal stand-in whose step costs nothing, so the figure is the engine's own
+work per tick (signals -> guards -> events). Median of repeats, one process, this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from esm.engine.batch import BatchEngine  # noqa: E402
+from esm.mission.load import load_mission  # noqa: E402
+from esm.rigs.base import RigCapabilities  # noqa: E402
+from esm.signals import INDEX  # noqa: E402
+
+
+class HoverSignals:
+    """Bench fixture: every vehicle tracks its setpoint perfectly (one numpy copy per tick)."""
+
+    capabilities = RigCapabilities(max_batch=10**6, realtime=False)
+
+    def connect(self, batch: int, seeds: np.ndarray) -> None:
+        self.n = batch
+
+    def preflight(self) -> list[str]:
+        return []
+
+    def configure_stage(self, tether_length_m: float, attach_below_centre_m: float, limits: np.ndarray) -> None:
+        self.attach = attach_below_centre_m
+
+    def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None: ...
+
+    def reset(self, vehicles: np.ndarray) -> None: ...
+
+    def step(self, commands, signals: np.ndarray, dt_s: float) -> list:
+        if not getattr(self, "_done", False):
+            signals[INDEX["h"]] = 0.0
+            signals[INDEX["yaw"]] = np.deg2rad(40)
+            signals[INDEX["tracking"]] = signals[INDEX["link"]] = signals[INDEX["landed"]] = 1.0
+            signals[INDEX["current"]] = 9.0
+            self._done = True
+        signals[INDEX["n"] : INDEX["h"] + 1] = commands.setpoint[:3]
+        signals[INDEX["yaw"]] = commands.setpoint[3]
+        return []
+
+    def close(self) -> None: ...
+
+
+def bench_engine(batches: list[int], ticks: int, repeats: int) -> list[dict]:
+    loaded = load_mission(ROOT / "missions/ose.yaml")
+    out = []
+    for n in batches:
+        rig = HoverSignals()
+        rig.connect(n, np.arange(n))
+        engine = BatchEngine(loaded, rig, n)
+        engine.start()
+        while not any("leg1" in p for _, p in engine.records[0].entered):
+            engine.tick()
+        engine.values[INDEX["landed"]] = 0.0
+        samples = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for _ in range(ticks):
+                engine.tick()
+            samples.append((time.perf_counter() - t0) / ticks * 1e6)
+        assert all("flight/legs/leg" in engine.records[v].entered[-1][1] for v in range(n)), "left the legs"
+        plan = engine._plan()
+        out.append({"batch": n, "us_per_tick": round(statistics.median(samples), 2),
+                    "us_per_vehicle_tick": round(statistics.median(samples) / n, 4),
+                    "transitions_evaluated": int(len(plan.ids)), "repeats": repeats, "ticks": ticks})
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    sub = p.add_subparsers(dest="what", required=True)
+    e = sub.add_parser("engine")
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--batches", default="1,20,200,2000")
+    e.add_argument("--ticks", type=int, default=2000)
+    e.add_argument("--repeats", type=int, default=7)
+    args = p.parse_args()
+    if args.what == "engine":
+        results = bench_engine([int(b) for b in args.batches.split(",")], args.ticks, args.repeats)
+        r = {x["batch"]: x["us_per_tick"] for x in results}
+        summary = {"results": results}
+        if 20 in r and 2000 in r:
+            summary["ratio_2000_vs_20"] = round(r[2000] / r[20], 2)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            for x in results:
+                print(f"N={x['batch']:5d}  {x['us_per_tick']:8.1f} us/tick  ({x['transitions_evaluated']} transitions)")
+
+
+if __name__ == "__main__":
+    main()
