@@ -1,0 +1,122 @@
+"""The 18-gain genome of the paper's nested PID: (roll, pitch, yaw, h, n, e) x (P, I, D).
+
+Layout: `gains: (18,) float64` (or `(M, 18)` for M candidates), index `3 * dof + term` with
+`DOFS = (roll, pitch, yaw, h, n, e)` and `TERMS = (P, I, D)`; names such as `roll_P`, `h_I`.
+
+Units (what the simulated controller in `esm.rigs.sim.kernel` multiplies):
+- attitude loops (roll, pitch, yaw): error in rad -> PWM; P in PWM/rad, I in PWM/(rad*s),
+  D in PWM*s/rad.
+- height loop: error in m -> PWM; P in PWM/m, I in PWM/(m*s), D in PWM*s/m.
+- position loops (n, e): error in m (rotated into the body frame by yaw) -> attitude setpoint in
+  rad; P in rad/m, I in rad/(m*s), D in rad*s/m. The `n` gains act on the body-forward error
+  (output: pitch setpoint, nose down to go forward), the `e` gains on the body-right error
+  (output: roll setpoint).
+
+Sign convention: error = setpoint - estimate (as in `esm.signals`), with h positive up, and every
+loop's output is oriented so that a *positive* gain corrects the error. All gains are therefore
+positive. The paper's sensitivity study quotes negative height gains (P -0.1..-1, I -0.15..-1.5,
+D -0.05..-0.5); we read those as the same controller written with error = estimate - setpoint
+(or h measured along a down axis) and the error in mm: paper `h_P = -0.5` (PWM/mm) corresponds
+to our `h_P = +500` PWM/m. That reading puts the paper's best height gains inside our
+initialisation range (0, 3000] PWM/m.
+
+Initialisation bounds, eq. (init-eq): K in (0, l_cmd / l_er] with the paper's generalised maximum
+command l_cmd and the error limit l_er of each loop:
+- roll, pitch, yaw: l_cmd = 300 PWM, l_er = 15 deg (the attitude limit; the paper names a yaw
+  limit l_ye in the PID figure but gives no value, so yaw uses the attitude limit)
+  -> 300 / 0.2618 = 1145.9 PWM/rad (and the same number for I and D, in their units).
+- h: l_cmd = 300 PWM, l_er = 10 cm -> 3000 PWM/m.
+- n, e: the paper writes l_cmd = 20 cm. The position loop's output is an attitude setpoint, so a
+  length does not fit; we read "20" as the position loop's maximum command in the attitude
+  setpoint's unit, i.e. a 20 deg tilt setpoint, with l_er = 15 cm -> 0.349 / 0.15 = 2.327 rad/m.
+  (The alternative, a dimensionless 20 cm / 15 cm = 1.33, would need an unstated cm->angle
+  scale.) The kernel also clamps the tilt setpoint to that 20 deg (`profile.controller`).
+The same bound is used for P, I and D of a DoF, as in the paper (the bound is numeric; I and D
+carry an extra 1/s or s in their unit).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+DOFS: tuple[str, ...] = ("roll", "pitch", "yaw", "h", "n", "e")
+TERMS: tuple[str, ...] = ("P", "I", "D")
+N_GAINS = len(DOFS) * len(TERMS)
+GAIN_NAMES: tuple[str, ...] = tuple(f"{d}_{t}" for d in DOFS for t in TERMS)
+GAIN_INDEX: dict[str, int] = {name: i for i, name in enumerate(GAIN_NAMES)}
+
+#: controller output unit per DoF and error unit per DoF
+OUTPUT_UNIT: dict[str, str] = {
+    "roll": "PWM", "pitch": "PWM", "yaw": "PWM", "h": "PWM", "n": "rad", "e": "rad",
+}
+ERROR_UNIT: dict[str, str] = {
+    "roll": "rad", "pitch": "rad", "yaw": "rad", "h": "m", "n": "m", "e": "m",
+}
+
+
+def gain_unit(name: str) -> str:
+    """Unit text of a gain, e.g. `gain_unit('h_D') == 'PWM*s/m'`."""
+    dof, term = name.split("_")
+    out, err = OUTPUT_UNIT[dof], ERROR_UNIT[dof]
+    return {"P": f"{out}/{err}", "I": f"{out}/({err}*s)", "D": f"{out}*s/{err}"}[term]
+
+
+#: the paper's generalised maximum command l_cmd per DoF, in the DoF's output unit
+L_CMD: dict[str, float] = {
+    "roll": 300.0, "pitch": 300.0, "yaw": 300.0, "h": 300.0,
+    "n": math.radians(20.0), "e": math.radians(20.0),
+}
+#: the paper's error limits l_er per DoF, in the DoF's error unit (10 cm h, 15 deg, 15 cm N/E)
+L_ERR: dict[str, float] = {
+    "roll": math.radians(15.0), "pitch": math.radians(15.0), "yaw": math.radians(15.0),
+    "h": 0.10, "n": 0.15, "e": 0.15,
+}
+
+#: upper initialisation bound per gain, `(18,)`, eq. (init-eq); the lower bound is 0 (exclusive)
+UPPER_BOUNDS: np.ndarray = np.array([L_CMD[d] / L_ERR[d] for d in DOFS for _ in TERMS])
+LOWER_BOUNDS: np.ndarray = np.zeros(N_GAINS)
+UPPER_BOUNDS.setflags(write=False)
+LOWER_BOUNDS.setflags(write=False)
+
+
+def gains_from_dict(values: dict[str, float]) -> np.ndarray:
+    """`{'roll_P': 300.0, ...}` (all 18 names) -> `(18,)` array in genome order."""
+    missing = [n for n in GAIN_NAMES if n not in values]
+    unknown = [n for n in values if n not in GAIN_INDEX]
+    if missing or unknown:
+        raise KeyError(f"gain names: missing {missing}, unknown {unknown}; expected {GAIN_NAMES}")
+    return np.array([float(values[n]) for n in GAIN_NAMES])
+
+
+def gains_to_dict(gains: np.ndarray) -> dict[str, float]:
+    """`(18,)` array -> `{'roll_P': ..., ...}`."""
+    g = np.asarray(gains, dtype=np.float64).reshape(N_GAINS)
+    return {n: float(g[i]) for i, n in enumerate(GAIN_NAMES)}
+
+
+def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
+    """`(m, 18)` gains drawn uniformly from the initialisation range (0, upper]."""
+    u = 1.0 - rng.random((m, N_GAINS))  # in (0, 1]
+    return u * UPPER_BOUNDS
+
+
+#: a hand-tuned gain set for the default hexacopter profile (rigs/sim-hexacopter.yaml), found by
+#: linearising the rig (see the derivation below) and checked in tests/sim: it hovers at 20 cm on
+#: the 22 cm tether and flies the OSE waypoints without hitting a termination threshold.
+#: Derivation (hexacopter profile, hover near 1520 PWM):
+#:  roll/pitch: 1 PWM of delta_phi -> ~0.27 rad/s^2; P 300 -> w_n ~ 9 rad/s, D 40 -> zeta ~ 0.6.
+#:  yaw: 1 PWM -> ~0.017 rad/s^2; P 600, D 200 (slow on purpose: yaw is not critical).
+#:  h: 1 PWM -> ~0.034 m/s^2; P 600 -> w_n ~ 4.5 rad/s, D 200 -> zeta ~ 0.75; I 400 takes up the
+#:     ~70 PWM between the collective trim and hover within about a second.
+#:  n/e: tilt -> g*tilt; P 0.5 rad/m -> w_n ~ 2.2 rad/s, D 0.35 rad*s/m -> zeta ~ 0.75.
+HAND_TUNED: np.ndarray = gains_from_dict({
+    "roll_P": 300.0, "roll_I": 50.0, "roll_D": 40.0,
+    "pitch_P": 300.0, "pitch_I": 50.0, "pitch_D": 40.0,
+    "yaw_P": 600.0, "yaw_I": 50.0, "yaw_D": 200.0,
+    "h_P": 600.0, "h_I": 400.0, "h_D": 200.0,
+    "n_P": 0.5, "n_I": 0.1, "n_D": 0.35,
+    "e_P": 0.5, "e_I": 0.1, "e_D": 0.35,
+})
+HAND_TUNED.setflags(write=False)

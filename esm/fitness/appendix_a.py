@@ -1,0 +1,117 @@
+"""The paper's per-cycle compound fitness (Appendix A), as a numba scalar and a numpy twin.
+
+f_cycle = f_p + f_h + f_psi + f_a + f_vh + f_vv + f_omega + f_l, each term in [0, 1] per
+component (f_a and f_omega have two components each), so f_cycle is in [0, 10]; accumulated at
+250 Hz over a 60 s trial the maximum is 150,000.
+
+Piecewise score of an error magnitude `e` against range `l` and core range `l_c`:
+    f(e, l, l_c) = max((l - e) / (4 (l - l_c)), 0)   if e > l_c
+                 = 3 (l_c - e) / (4 l_c) + 1/4        otherwise
+so f(0) = 1, f(l_c) = 1/4 (continuous), f(l) = 0.
+
+Limits array `limits: (14,) float64` in SI (m, rad, m/s, rad/s), order `LIMIT_NAMES`. The
+defaults `DEFAULT_LIMITS` are the paper's values; missions pass their own.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+LIMIT_NAMES: tuple[str, ...] = (
+    "l_p", "l_pc", "l_h", "l_hc", "l_psi", "l_psic", "l_a", "l_ac",
+    "l_vh", "l_vhc", "l_vv", "l_vvc", "l_omega", "l_omegac",
+)
+L_P, L_PC, L_H, L_HC, L_PSI, L_PSIC, L_A, L_AC, L_VH, L_VHC, L_VV, L_VVC, L_W, L_WC = range(14)
+N_LIMITS = len(LIMIT_NAMES)
+
+_D = math.pi / 180.0
+DEFAULT_LIMITS: np.ndarray = np.array([
+    0.2, 0.07, 0.2, 0.03, 30 * _D, 10 * _D, 15 * _D, 3 * _D,
+    1.0, 0.2, 1.0, 0.1, 250 * _D, 30 * _D,
+])
+DEFAULT_LIMITS.setflags(write=False)
+
+#: number of controller outputs whose saturation is counted by f_l
+N_OUTPUTS = 4
+
+
+@numba.njit(cache=True, fastmath=False)
+def score(e: float, lim: float, core: float) -> float:
+    """f(e, l, l_c) of Appendix A for an error magnitude `e >= 0`."""
+    if e > core:
+        v = (lim - e) / (4.0 * (lim - core))
+        return v if v > 0.0 else 0.0
+    return 3.0 * (core - e) / (4.0 * core) + 0.25
+
+
+@numba.njit(cache=True, fastmath=False)
+def wrap(a: float) -> float:
+    """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@numba.njit(cache=True, fastmath=False)
+def f_cycle(
+    err_n: float, err_e: float, err_h: float, err_yaw: float,
+    err_roll: float, err_pitch: float,
+    vn: float, ve: float, vv: float, p: float, q: float,
+    n_saturated: float, limits: np.ndarray,
+) -> float:
+    """Fitness of one control cycle. Errors are `setpoint - estimate` (yaw not yet wrapped);
+    `err_roll/err_pitch` against the position loop's attitude setpoints; `n_saturated` is how
+    many of the 4 PID outputs exceeded their limit in this cycle."""
+    lm = limits
+    fp = score(math.sqrt(err_n * err_n + err_e * err_e), lm[L_P], lm[L_PC])
+    fh = score(abs(err_h), lm[L_H], lm[L_HC])
+    fpsi = score(abs(wrap(err_yaw)), lm[L_PSI], lm[L_PSIC])
+    fa = score(abs(err_roll), lm[L_A], lm[L_AC]) + score(abs(err_pitch), lm[L_A], lm[L_AC])
+    fvh = score(math.sqrt(vn * vn + ve * ve), lm[L_VH], lm[L_VHC])
+    fvv = score(abs(vv), lm[L_VV], lm[L_VVC])
+    fw = score(abs(p), lm[L_W], lm[L_WC]) + score(abs(q), lm[L_W], lm[L_WC])
+    fl = 1.0 - n_saturated / N_OUTPUTS
+    return fp + fh + fpsi + fa + fvh + fvv + fw + fl
+
+
+# ---------------------------------------------------------------- numpy twin (vectorised)
+
+def score_np(e: np.ndarray, lim: float, core: float) -> np.ndarray:
+    """Vectorised f(e, l, l_c)."""
+    e = np.asarray(e, dtype=np.float64)
+    outer = np.maximum((lim - e) / (4.0 * (lim - core)), 0.0)
+    inner = 3.0 * (core - e) / (4.0 * core) + 0.25
+    return np.where(e > core, outer, inner)
+
+
+def wrap_np(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def components_np(
+    err_n: np.ndarray, err_e: np.ndarray, err_h: np.ndarray, err_yaw: np.ndarray,
+    err_roll: np.ndarray, err_pitch: np.ndarray,
+    vn: np.ndarray, ve: np.ndarray, vv: np.ndarray, p: np.ndarray, q: np.ndarray,
+    n_saturated: np.ndarray, limits: np.ndarray = DEFAULT_LIMITS,
+) -> dict[str, np.ndarray]:
+    """Each Appendix-A term for arrays of any (broadcastable) shape: keys f_p, f_h, f_psi, f_a,
+    f_vh, f_vv, f_omega, f_l."""
+    lm = np.asarray(limits, dtype=np.float64)
+    return {
+        "f_p": score_np(np.hypot(err_n, err_e), lm[L_P], lm[L_PC]),
+        "f_h": score_np(np.abs(err_h), lm[L_H], lm[L_HC]),
+        "f_psi": score_np(np.abs(wrap_np(err_yaw)), lm[L_PSI], lm[L_PSIC]),
+        "f_a": score_np(np.abs(err_roll), lm[L_A], lm[L_AC])
+        + score_np(np.abs(err_pitch), lm[L_A], lm[L_AC]),
+        "f_vh": score_np(np.hypot(vn, ve), lm[L_VH], lm[L_VHC]),
+        "f_vv": score_np(np.abs(vv), lm[L_VV], lm[L_VVC]),
+        "f_omega": score_np(np.abs(p), lm[L_W], lm[L_WC]) + score_np(np.abs(q), lm[L_W], lm[L_WC]),
+        "f_l": 1.0 - np.asarray(n_saturated, dtype=np.float64) / N_OUTPUTS,
+    }
+
+
+def f_cycle_np(*args: np.ndarray, limits: np.ndarray = DEFAULT_LIMITS) -> np.ndarray:
+    """Vectorised `f_cycle` (same positional arguments, arrays)."""
+    parts = components_np(*args, limits=limits)
+    return sum(parts.values())  # type: ignore[return-value]

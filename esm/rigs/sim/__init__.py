@@ -1,0 +1,1 @@
+"""The simulated testbed rig: profile (YAML), numba kernel, and the `SimRig` plugin."""

@@ -1,0 +1,82 @@
+"""Flat array layouts shared by the profile packer and the numba kernel.
+
+`params: (N_PARAMS,) float64` (SI units, radians) index `P_*`; `motors: (MAX_MOTORS, N_MCOLS)`
+rows are motors, columns `M_*`; per-vehicle `state: (N_STATE, N) float64` rows `S_*`;
+`truth: (N_TRUTH, N)` rows `T_*`. Events are bits `EV_*` in `events: (N,) int64`.
+
+The kernel reads these integers as compile-time constants. numba's on-disk cache is keyed on the
+kernel's source file, so `kernel.py` carries `LAYOUT_VERSION` and must be touched when this file
+changes.
+"""
+
+from __future__ import annotations
+
+LAYOUT_VERSION = 3
+
+MAX_MOTORS = 8
+
+# ---- params
+(
+    P_MASS, P_IXX, P_IYY, P_IZZ, P_G, P_NMOT, P_TAU_MOT, P_KT, P_KQ, P_WMAX, P_WIDLE,
+    P_PWM_MIN, P_PWM_MAX, P_PWM_TRIM, P_DELTA_LIM, P_ROTOR_R, P_ROTOR_DZ, P_GE_CAP,
+    P_DRAG_LIN, P_DRAG_QUAD, P_DRAG_ROT, P_H_REST, P_TETHER_DZ, P_DT, P_NSUB,
+    P_IMU_SIGMA, P_ACC_SIGMA, P_RF_RATE, P_RF_SIGMA, P_CF_K1, P_CF_K2,
+    P_CAM_RATE, P_CAM_LAT, P_CAM_SIGMA,
+    P_FAN_N, P_FAN_E, P_FAN_AZ0, P_FAN_SWEEP, P_FAN_PERIOD, P_FAN_SPEED, P_FAN_BEAM,
+    P_TURB_SIGMA, P_TURB_TAU,
+    P_I_IDLE, P_I_HOVER, P_T_HOVER,
+    P_DROP_RATE, P_DROP_DUR, P_LINK_RATE, P_LINK_DUR, P_SPIKE_PROB, P_SPIKE_MAG, P_SPIKE_REJECT,
+    P_ERR_H, P_ERR_ATT, P_ERR_POS, P_TILT_SP, P_RESET_YAW,
+) = range(58)
+N_PARAMS = 58
+
+# ---- motor columns: body position (FRD, m), spin (+1 clockwise seen from above), mixer rows
+M_X, M_Y, M_SPIN, M_ROLL, M_PITCH, M_YAW = range(6)
+N_MCOLS = 6
+
+# ---- camera latency ring buffer (ticks)
+RING = 32
+
+# ---- per-vehicle state rows
+(
+    S_PN, S_PE, S_PD, S_VN, S_VE, S_VD, S_QW, S_QX, S_QY, S_QZ, S_WX, S_WY, S_WZ,
+) = range(13)
+S_OMEGA = 13  # 8 motor speeds [rad/s]
+(
+    S_FAN_PHASE, S_TURB_N, S_TURB_E, S_TURB_D, S_TENSION, S_LANDED, S_ARMED, S_TETHER_L,
+    S_ACC_UP, S_CURRENT, S_THRUST,
+    S_ROLL, S_PITCH, S_YAW, S_PREV_ROLL, S_PREV_PITCH, S_PREV_YAW, S_P, S_Q, S_R,
+    S_HF, S_VF, S_RF_ACC, S_CAM_ACC, S_N_EST, S_E_EST, S_HIST_COUNT, S_VN_EST, S_VE_EST, S_VV_EST,
+    S_RING_IDX, S_DROP_T, S_LINK_T, S_TRACKING, S_LINK,
+    S_I_ROLL, S_I_PITCH, S_I_YAW, S_I_H, S_I_N, S_I_E, S_ROLL_SP, S_PITCH_SP,
+    S_FITNESS, S_NSAT, S_TICKS,
+) = range(21, 21 + 46)
+S_HIST_N = 21 + 46  # 5 camera north samples (oldest first)
+S_HIST_E = S_HIST_N + 5
+S_HIST_H = S_HIST_E + 5
+S_RING_N = S_HIST_H + 5
+S_RING_E = S_RING_N + RING
+N_STATE = S_RING_E + RING
+
+# ---- truth rows (for logging): NED->NEU converted, like the signals
+(
+    T_N, T_E, T_H, T_VN, T_VE, T_VV, T_ROLL, T_PITCH, T_YAW, T_P, T_Q, T_R,
+    T_TENSION, T_WIND_N, T_WIND_E, T_THRUST,
+) = range(16)
+N_TRUTH = 16
+TRUTH_NAMES: tuple[str, ...] = (
+    "n", "e", "h", "vn", "ve", "vv", "roll", "pitch", "yaw", "p", "q", "r",
+    "tether_tension", "wind_n", "wind_e", "thrust",
+)
+
+# ---- event bits
+EV_TRACKING_LOST = 1
+EV_LINK_LOST = 2
+EV_INVALID_SENSOR = 4
+EV_RESET_DONE = 8
+EVENT_BITS: dict[str, int] = {
+    "tracking_lost": EV_TRACKING_LOST,
+    "link_lost": EV_LINK_LOST,
+    "invalid_sensor": EV_INVALID_SENSOR,
+    "reset_done": EV_RESET_DONE,
+}

@@ -1,0 +1,82 @@
+# Simulated testbed: quadrotor (450 mm quad-X, 10" props).
+# A < 800 mm hex-X in the Howard & Elfes testbed. Where the paper gives a number it is cited as
+# (paper: section); the rest are typical values for a 550 mm hexacopter with 10" props, chosen so
+# that hover sits near the middle of the 1090-1950 PWM range. Units are written out and parsed by
+# esm.units; frames are body FRD, angles clockwise from the nose seen from above.
+name: sim-quadrotor
+
+airframe:
+  mass: 1.2 kg                       # 450 mm quad-X with power tether
+  inertia: [0.012 kg*m^2, 0.012 kg*m^2, 0.022 kg*m^2]  # Ixx, Iyy, Izz: 4 motors at 0.225 m + 0.8 kg hub
+  arm_length: 22.5 cm                # 450 mm motor-to-motor diagonal
+  rest_height: 7 cm                  # centre above the floor on its landing gear (foam matting included)
+  rotor_height: 3 cm                 # rotor plane above the centre; rotor height above floor drives ground effect
+  tether_offset: 5 cm                # nylon tether attachment below the centre (paper: Testbed, wires to the UAV underside)
+
+motors:
+  angles: [45 deg, 135 deg, 225 deg, 315 deg]  # quad-X layout
+  spin: [-1, 1, -1, 1]               # diagonal pairs co-rotate (+1 = clockwise from above)
+  time_constant: 40 ms               # first-order ESC+motor+prop lag, typical 30-50 ms for 10" props
+  thrust_coefficient: 1.1e-5 N*s^2/rad^2   # 10x4.5" prop: ~2.8 N at 4800 rpm
+  torque_coefficient: 1.8e-7 N*m*s^2/rad^2 # drag torque ~ 0.016 m x thrust, typical for 10" props
+  omega_max: 904 rad/s               # puts hover (517 rad/s) at ~1520 PWM, mid-range
+  omega_idle: 130 rad/s              # armed idle spin at 1090 PWM (~15 % of max)
+  pwm_min: 1090                      # l_ul (paper: Controllers & State Estimation)
+  pwm_max: 1950                      # l_uh (paper: Controllers & State Estimation)
+  rotor_radius: 12.7 cm              # 10" prop, R in the ground-effect equation (paper: eq. ge-eq)
+  ground_effect_cap: 1.5             # T/T_inf capped: the equation diverges at z = R/4; 1.5 is reached at z = 5.5 cm, below the rotors' rest height
+
+aero:
+  drag_linear: 0.1 N*s/m             # rotor (blade-flapping) drag, ~0.06 N/(m/s) per kg of a multirotor
+  drag_quadratic: 0.03 N*s^2/m^2     # 0.5 * rho * Cd * A with Cd*A ~ 0.05 m^2: ~0.75 N at 5 m/s wind
+  rotational_damping: 0.002 N*m*s/rad  # small aerodynamic damping of body rates
+
+controller:
+  collective_trim_pwm: 1450          # ~70 PWM below hover so the height integrator must work
+  delta_limit_pwm: 300               # l_cmd for roll/pitch/yaw/h outputs (paper: eq. init-eq); exceeding it counts in f_l
+  error_limit_h: 10 cm               # (paper: Controllers & State Estimation)
+  error_limit_attitude: 15 deg       # (paper: Controllers & State Estimation); also used for yaw
+  error_limit_position: 15 cm        # (paper: Controllers & State Estimation)
+  tilt_setpoint_limit: 20 deg        # position-loop output limit: our reading of l_cmd = "20" for N/E (see esm.control.gains)
+  reset_yaw: 60 deg                  # start pose yaw within +-60 deg (paper: Controllers & State Estimation)
+
+sensors:
+  imu_rate: 250 Hz                   # GX4-25 attitude at 250 Hz (paper: Controllers & State Estimation)
+  imu_attitude_noise: 0.02 deg       # white noise per sample; differentiated at 250 Hz it gives ~7 deg/s rate noise
+  accel_noise: 0.05 m/s^2            # vertical acceleration noise fed to the height complementary filter
+  rangefinder_rate: 20 Hz            # optical rangefinder (paper: Controllers & State Estimation)
+  rangefinder_noise: 3 mm            # typical of a short-range optical rangefinder
+  complementary_k_position: 0.4      # height filter: fraction of the rangefinder innovation applied per sample
+  complementary_k_velocity: 3 Hz     # height filter: velocity correction per sample per metre of innovation
+  camera_rate: 60 Hz                 # overhead camera N/E (paper: Controllers & State Estimation)
+  camera_latency: 32 ms              # frame exposure + transfer + LED detection (8 control ticks)
+  camera_noise: 2 mm                 # LED centroid noise at ~1.5 m range
+
+fan:
+  north: -1.5 m                      # fan on the south side of the arena, pointing north
+  east: 0 m
+  azimuth: 0 deg                     # blows north at the centre of its sweep
+  sweep: 120 deg                     # total traversal angle (paper: Testbed)
+  period: 10 s                       # oscillation period (paper: Testbed)
+  speed: 5 m/s                       # ~5 m/s at the vehicle (paper: Testbed)
+  beam_width: 15 deg                 # 1-sigma angular half-width of the jet: two gusts per period
+  turbulence: 10 %                   # turbulence std relative to local wind speed
+  turbulence_time: 0.3 s             # correlation time of the turbulence (first-order Gauss-Markov)
+
+power:
+  idle_current: 0.3 A                # per armed motor (ESC + spinning at idle)
+  hover_current: 6 A                 # total at hover for a 1.2 kg quad at 22 V
+
+faults:
+  camera_dropout_rate: 0 Hz          # LED obscured events per second (0 = off by default; missions/tests enable)
+  camera_dropout_duration: 0.5 s
+  link_drop_rate: 0 Hz               # serial link drops per second
+  link_drop_duration: 0.5 s
+  rangefinder_spike_probability: 0 % # chance per rangefinder sample of a spurious reading
+  rangefinder_spike: 50 cm           # size of a spike
+  rangefinder_reject: 30 cm          # innovations larger than this are rejected and reported as invalid_sensor
+
+simulation:
+  control_rate: 250 Hz               # PID and fitness at 250 Hz (paper: Evolutionary Algorithm)
+  substeps: 4                        # 1 ms rigid-body integration steps per control tick
+  gravity: 9.81 m/s^2
