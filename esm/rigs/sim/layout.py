@@ -49,9 +49,9 @@ S_OMEGA = 13  # 8 motor speeds [rad/s]
     S_HF, S_VF, S_RF_ACC, S_CAM_ACC, S_N_EST, S_E_EST, S_HIST_COUNT, S_VN_EST, S_VE_EST, S_VV_EST,
     S_RING_IDX, S_DROP_T, S_LINK_T, S_TRACKING, S_LINK,
     S_I_ROLL, S_I_PITCH, S_I_YAW, S_I_H, S_I_N, S_I_E, S_ROLL_SP, S_PITCH_SP,
-    S_FITNESS, S_NSAT, S_TICKS,
-) = range(21, 21 + 46)
-S_HIST_N = 21 + 46  # 5 camera north samples (oldest first)
+    S_FITNESS, S_NSAT, S_TICKS, S_TDIST, S_WIND_N, S_WIND_E,
+) = range(21, 21 + 49)
+S_HIST_N = 21 + 49  # 5 camera north samples (oldest first)
 S_HIST_E = S_HIST_N + 5
 S_HIST_H = S_HIST_E + 5
 S_RING_N = S_HIST_H + 5

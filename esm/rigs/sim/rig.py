@@ -1,0 +1,138 @@
+"""`SimRig`: the `esm.rigs.base.Rig` protocol around the batched numba kernel.
+
+Lifecycle: `SimRig(profile)` -> connect(batch, seeds) -> preflight() -> load(vehicles, gains)
+-> reset(vehicles) -> step(commands, signals, dt_s) per tick (or advance(..., n_ticks) for many
+ticks with constant commands in one kernel call) -> close().
+Each vehicle owns a column of the state arrays and its own RNG stream seeded from `seeds[i]`,
+so a vehicle's run does not depend on the batch it is simulated in. The fan phase starts at a
+seed-dependent value and is never reset (paper: the fan is not reset between trials).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from esm.fitness.appendix_a import DEFAULT_LIMITS, N_LIMITS
+from esm.rigs.base import Commands, RigCapabilities, RigEvent
+from esm.rigs.sim import kernel
+from esm.rigs.sim import layout as L
+from esm.rigs.sim.profile import SimProfile
+from esm.signals import INDEX, N_SIGNALS, RIG_SIGNALS
+
+_KERNEL_ORDER = (
+    "n", "e", "h", "roll", "pitch", "yaw", "vn", "ve", "vv", "p", "q", "r", "current",
+    "tether_distance", "tether_tension", "tracking", "link", "landed", "armed", "roll_sp",
+    "pitch_sp", "fitness",
+)
+_EVENT_DETAIL = {
+    "tracking_lost": "camera lost the tracking LED",
+    "link_lost": "serial link dropped",
+    "invalid_sensor": "rangefinder reading rejected",
+    "reset_done": "vehicle at the start pose",
+}
+_M64 = (1 << 64) - 1
+
+
+def _splitmix64(x: int) -> int:
+    x = (x + 0x9E3779B97F4A7C15) & _M64
+    z = x
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+    return z ^ (z >> 31)
+
+
+class SimRig:
+    """Batched simulated testbed. `tether_length_m` applies to every vehicle (change per vehicle
+    with `set_tether_length`); `fitness_limits: (14,)` in appendix_a.LIMIT_NAMES order."""
+
+    def __init__(self, profile: SimProfile, tether_length_m: float = 0.22,
+                 fitness_limits: np.ndarray | None = None):
+        if set(_KERNEL_ORDER) != set(RIG_SIGNALS) or len(_KERNEL_ORDER) != len(RIG_SIGNALS):
+            raise RuntimeError("esm.signals.RIG_SIGNALS changed; update SimRig/kernel outputs")
+        self.profile = profile
+        self.params, self.motors = profile.to_arrays()
+        self.dt_s = float(self.params[L.P_DT])
+        self.tether_length_m = float(tether_length_m)
+        lim = DEFAULT_LIMITS if fitness_limits is None else fitness_limits
+        self.limits = np.ascontiguousarray(lim, dtype=np.float64)
+        if self.limits.shape != (N_LIMITS,):
+            raise ValueError(f"fitness_limits: expected shape ({N_LIMITS},), got {self.limits.shape}")
+        self.rows = np.array([INDEX[n] for n in _KERNEL_ORDER], dtype=np.int64)
+        self.capabilities = RigCapabilities(
+            max_batch=1_000_000, realtime=False, events=tuple(L.EVENT_BITS))
+        self.batch = 0
+        self._loaded = np.zeros(0, dtype=bool)
+
+    # ------------------------------------------------------------------ protocol
+    def connect(self, batch: int, seeds: np.ndarray) -> None:
+        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        if seeds.shape != (batch,):
+            raise ValueError(f"seeds: expected shape ({batch},), got {seeds.shape}")
+        self.batch = batch
+        self.state = np.zeros((L.N_STATE, batch))
+        self.rng = np.empty(batch, dtype=np.uint64)
+        for i, sd in enumerate(seeds):
+            z = _splitmix64(int(sd) & _M64)
+            self.rng[i] = z or 0x9E3779B97F4A7C15
+            self.state[L.S_FAN_PHASE, i] = (_splitmix64(z) >> 11) / float(1 << 53)
+        self.state[L.S_TETHER_L, :] = self.tether_length_m
+        self.gains = np.zeros((batch, 18))
+        self._loaded = np.zeros(batch, dtype=bool)
+        self.truth = np.zeros((L.N_TRUTH, batch))
+        self.events = np.zeros(batch, dtype=np.int64)
+        self.reset(np.arange(batch))
+
+    def preflight(self) -> list[str]:
+        problems = []
+        if self.batch == 0:
+            problems.append("sim rig: not connected (call connect(batch, seeds) first)")
+        elif not self._loaded.all():
+            missing = np.flatnonzero(~self._loaded)
+            problems.append(f"sim rig: no gains loaded for vehicles {missing[:10].tolist()}")
+        return problems
+
+    def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None:
+        vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1)
+        gains = np.asarray(gains, dtype=np.float64).reshape(len(vehicles), 18)
+        self.gains[vehicles] = gains
+        self._loaded[vehicles] = True
+
+    def reset(self, vehicles: np.ndarray) -> None:
+        kernel.reset_batch(self.state, self.rng, self.params,
+                           np.asarray(vehicles, dtype=np.int64).reshape(-1))
+
+    def step(self, commands: Commands, signals: np.ndarray, dt_s: float) -> list[RigEvent]:
+        if abs(dt_s - self.dt_s) > 1e-12:
+            raise ValueError(f"sim rig: dt_s {dt_s} differs from the profile's tick {self.dt_s}")
+        return self.advance(commands, signals, 1)
+
+    def advance(self, commands: Commands, signals: np.ndarray, n_ticks: int) -> list[RigEvent]:
+        """Advance `n_ticks` ticks with constant commands in one kernel call; signals hold the
+        last tick; events are those raised in any of the ticks (one per vehicle and name)."""
+        if signals.shape != (N_SIGNALS, self.batch):
+            raise ValueError(f"signals: expected shape ({N_SIGNALS}, {self.batch}), got {signals.shape}")
+        self.events[:] = 0
+        kernel.step_batch(
+            self.state, self.rng, self.gains, self.params, self.motors, self.limits,
+            np.asarray(commands.activity, dtype=np.int64),
+            np.ascontiguousarray(commands.setpoint, dtype=np.float64),
+            np.asarray(commands.scoring, dtype=np.bool_),
+            np.asarray(commands.running, dtype=np.bool_),
+            int(n_ticks), self.rows, signals, self.truth, self.events)
+        return self._decode_events()
+
+    def close(self) -> None:
+        self.batch = 0
+
+    # ------------------------------------------------------------------ extras
+    def set_tether_length(self, vehicles: np.ndarray, length_m: float) -> None:
+        self.state[L.S_TETHER_L, np.asarray(vehicles, dtype=np.int64)] = length_m
+
+    def _decode_events(self) -> list[RigEvent]:
+        out: list[RigEvent] = []
+        for v in np.flatnonzero(self.events):
+            bits = int(self.events[v])
+            for name, bit in L.EVENT_BITS.items():
+                if bits & bit:
+                    out.append(RigEvent(int(v), name, _EVENT_DETAIL[name]))
+        return out
