@@ -78,5 +78,5 @@ faults:
 
 simulation:
   control_rate: 250 Hz               # PID and fitness at 250 Hz (paper: Evolutionary Algorithm)
-  substeps: 4                        # 1 ms rigid-body integration steps per control tick
+  substeps: 2                        # 2 ms rigid-body steps per control tick: stable (motor lag 40 ms, closed-loop attitude < 20 rad/s) and ~25 % faster than 4 x 1 ms
   gravity: 9.81 m/s^2

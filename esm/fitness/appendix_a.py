@@ -38,7 +38,7 @@ DEFAULT_LIMITS.setflags(write=False)
 N_OUTPUTS = 4
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def score(e: float, lim: float, core: float) -> float:
     """f(e, l, l_c) of Appendix A for an error magnitude `e >= 0`."""
     if e > core:
@@ -47,13 +47,13 @@ def score(e: float, lim: float, core: float) -> float:
     return 3.0 * (core - e) / (4.0 * core) + 0.25
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def wrap(a: float) -> float:
     """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]."""
     return math.atan2(math.sin(a), math.cos(a))
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def f_cycle(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,

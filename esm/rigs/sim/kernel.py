@@ -47,7 +47,8 @@ Model choices (documented here, numbers in the rig profile)
   An output beyond its limit (+-delta_limit PWM) is clamped and counted for f_l.
 - Height loop output delta_T is added to `collective_trim_pwm`. LAND drives the height error to
   -limit until the vehicle is landed, then idles.
-- Noise: approximately Gaussian (sum of 4 uniforms, tails at 3.5 sigma), cheap and portable.
+- Noise: approximately Gaussian (sum of 4 16-bit uniforms from one xorshift64* draw, tails at
+  3.46 sigma), cheap and portable.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ _U53 = 1.0 / 9007199254740992.0
 _SQRT3 = math.sqrt(3.0)
 _TWO_PI = 2.0 * math.pi
 
-_jit = numba.njit(cache=True, fastmath=False)
+_jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
 
 
 @_jit
@@ -83,8 +84,28 @@ def _rand(rng: np.ndarray, i: int) -> float:
 
 @_jit
 def _gauss(rng: np.ndarray, i: int) -> float:
-    """Approximately standard normal (Irwin-Hall of 4, rescaled)."""
-    return (_rand(rng, i) + _rand(rng, i) + _rand(rng, i) + _rand(rng, i) - 2.0) * _SQRT3
+    """Approximately standard normal: Irwin-Hall sum of the four 16-bit fields of one draw,
+    rescaled to unit variance (tails at 3.46 sigma)."""
+    x = rng[i]
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    rng[i] = x
+    y = x * np.uint64(0x2545F4914F6CDD1D)
+    m16 = np.uint64(0xFFFF)
+    tot = (y & m16) + ((y >> np.uint64(16)) & m16) + ((y >> np.uint64(32)) & m16) \
+        + (y >> np.uint64(48))
+    return (float(tot) + 2.0) * (1.0 / 65536.0) * _SQRT3 - 2.0 * _SQRT3
+
+
+@_jit
+def wrap_fast(a: float) -> float:
+    """Same as wrap() (atan2(sin, cos)) up to rounding, without transcendental calls."""
+    while a > math.pi:
+        a -= _TWO_PI
+    while a <= -math.pi:
+        a += _TWO_PI
+    return a
 
 
 @_jit
@@ -153,7 +174,8 @@ def reset_vehicle(s: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> No
 @_jit
 def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray,
           mot: np.ndarray, lim: np.ndarray, act: int, nsp: float, esp: float, hsp: float,
-          ysp: float, scoring: bool, wcmd: np.ndarray) -> int:
+          ysp: float, scoring: bool, wcmd: np.ndarray, alpha: float, a_t: float,
+          b_t: float) -> int:
     ev = 0
     dt = prm[L.P_DT]
     nmot = int(prm[L.P_NMOT])
@@ -187,7 +209,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
                                          g[0], g[1], g[2], dlim, dt)
         d_pitch, s[L.S_I_PITCH], sp = _pid(_clamp(pitch_sp - pitch, ea), -s[L.S_Q],
                                            s[L.S_I_PITCH], g[3], g[4], g[5], dlim, dt)
-        d_yaw, s[L.S_I_YAW], sw = _pid(_clamp(wrap(ysp - yaw), ea), -s[L.S_R], s[L.S_I_YAW],
+        d_yaw, s[L.S_I_YAW], sw = _pid(_clamp(wrap_fast(ysp - yaw), ea), -s[L.S_R], s[L.S_I_YAW],
                                        g[6], g[7], g[8], dlim, dt)
         eh = -prm[L.P_ERR_H] if act == LAND else _clamp(hsp - s[L.S_HF], prm[L.P_ERR_H])
         d_t, s[L.S_I_H], sh = _pid(eh, -s[L.S_VV_EST], s[L.S_I_H], g[9], g[10], g[11], dlim, dt)
@@ -211,10 +233,8 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * math.sin(_TWO_PI * s[L.S_FAN_PHASE])
     dn, de_ = s[L.S_PN] - prm[L.P_FAN_N], s[L.S_PE] - prm[L.P_FAN_E]
     bearing = math.atan2(de_, dn)
-    dev = wrap(bearing - az) / prm[L.P_FAN_BEAM]
+    dev = wrap_fast(bearing - az) / prm[L.P_FAN_BEAM]
     wmag = prm[L.P_FAN_SPEED] * math.exp(-0.5 * dev * dev)
-    a_t = math.exp(-dt / prm[L.P_TURB_TAU])
-    b_t = math.sqrt(1.0 - a_t * a_t)
     s[L.S_TURB_N] = a_t * s[L.S_TURB_N] + b_t * _gauss(rng, i)
     s[L.S_TURB_E] = a_t * s[L.S_TURB_E] + b_t * _gauss(rng, i)
     s[L.S_TURB_D] = a_t * s[L.S_TURB_D] + b_t * _gauss(rng, i)
@@ -229,7 +249,6 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     kt, kq = prm[L.P_KT], prm[L.P_KQ]
     nsub = int(prm[L.P_NSUB])
     h = dt / nsub
-    alpha = 1.0 - math.exp(-h / prm[L.P_TAU_MOT])
     c_lin, c_quad, c_rot = prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD], prm[L.P_DRAG_ROT]
     h_rest, td = prm[L.P_H_REST], prm[L.P_TETHER_DZ]
     tl = s[L.S_TETHER_L]
@@ -371,10 +390,10 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     sig = prm[L.P_IMU_SIGMA]
     mr = roll_t + sig * _gauss(rng, i)
     mp = pitch_t + sig * _gauss(rng, i)
-    my = wrap(yaw_t + sig * _gauss(rng, i))
+    my = wrap_fast(yaw_t + sig * _gauss(rng, i))
     s[L.S_P] = (mr - s[L.S_PREV_ROLL]) / dt
     s[L.S_Q] = (mp - s[L.S_PREV_PITCH]) / dt
-    s[L.S_R] = wrap(my - s[L.S_PREV_YAW]) / dt
+    s[L.S_R] = wrap_fast(my - s[L.S_PREV_YAW]) / dt
     s[L.S_PREV_ROLL], s[L.S_PREV_PITCH], s[L.S_PREV_YAW] = mr, mp, my
     s[L.S_ROLL], s[L.S_PITCH], s[L.S_YAW] = mr, mp, my
     # height: complementary filter of vertical acceleration and the 20 Hz rangefinder
@@ -497,6 +516,10 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
     n = state.shape[1]
     buf = np.empty(L.N_STATE)
     wcmd = np.zeros(L.MAX_MOTORS)
+    dt = params[L.P_DT]
+    alpha = 1.0 - math.exp(-dt / params[L.P_NSUB] / params[L.P_TAU_MOT])
+    a_t = math.exp(-dt / params[L.P_TURB_TAU])
+    b_t = math.sqrt(1.0 - a_t * a_t)
     for i in range(n):
         if not running[i]:
             continue
@@ -508,7 +531,8 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
         g = gains[i]
         ev = 0
         for _t in range(n_ticks):
-            ev |= _tick(buf, rng, i, g, params, motors, limits, act, nsp, esp, hsp, ysp, sc, wcmd)
+            ev |= _tick(buf, rng, i, g, params, motors, limits, act, nsp, esp, hsp, ysp, sc, wcmd,
+                        alpha, a_t, b_t)
         for k in range(L.N_STATE):
             state[k, i] = buf[k]
         events[i] |= ev
