@@ -1,0 +1,88 @@
+"""Appendix A fitness: each component at its boundaries against hand-computed values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from esm.fitness.appendix_a import (
+    DEFAULT_LIMITS,
+    components_np,
+    f_cycle,
+    f_cycle_np,
+    score,
+    score_np,
+    wrap,
+)
+
+D = math.pi / 180.0
+ZERO = dict(err_n=0.0, err_e=0.0, err_h=0.0, err_yaw=0.0, err_roll=0.0, err_pitch=0.0,
+            vn=0.0, ve=0.0, vv=0.0, p=0.0, q=0.0, n_saturated=0.0)
+
+
+def cycle(**kw):
+    args = {**ZERO, **kw}
+    return f_cycle(*args.values(), DEFAULT_LIMITS)
+
+
+@pytest.mark.parametrize(("e", "expected"), [
+    (0.0, 1.0),            # perfect
+    (0.035, 0.625),        # half the core: 3*(0.035)/(4*0.07) + 0.25
+    (0.07, 0.25),          # core boundary (continuous from both sides)
+    (0.135, 0.125),        # midway between core and range: 0.065 / (4*0.13)
+    (0.2, 0.0),            # range boundary
+    (0.5, 0.0),            # beyond the range: clipped at 0
+])
+def test_piecewise_score_matches_hand_values(e, expected):
+    assert score(e, 0.2, 0.07) == pytest.approx(expected, abs=1e-12)
+    assert float(score_np(np.array(e), 0.2, 0.07)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_score_is_continuous_at_the_core_boundary():
+    lc = 0.07
+    assert score(lc - 1e-12, 0.2, lc) == pytest.approx(score(lc + 1e-12, 0.2, lc), abs=1e-9)
+
+
+def test_perfect_cycle_scores_ten():
+    assert cycle() == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize(("kw", "loss"), [
+    ({"err_n": 0.042, "err_e": 0.056}, 0.75),               # |e|=0.07 = l_pc -> f_p = 0.25
+    ({"err_n": 0.2}, 1.0),                                   # l_p -> 0
+    ({"err_h": -0.03}, 0.75),                                # l_hc
+    ({"err_h": 0.115}, 0.875),                               # midway h: 0.085/(4*0.17)=0.125
+    ({"err_yaw": 10 * D}, 0.75),                             # l_psic
+    ({"err_yaw": 2 * math.pi - 10 * D}, 0.75),               # wrapped to -10 deg
+    ({"err_yaw": 2 * math.pi}, 0.0),                         # wraps to 0
+    ({"err_yaw": 30 * D}, 1.0),                              # l_psi
+    ({"err_roll": 3 * D}, 0.75),                             # one attitude term at l_ac
+    ({"err_roll": 15 * D, "err_pitch": -15 * D}, 2.0),       # both attitude terms at l_a
+    ({"vn": 0.12, "ve": 0.16}, 0.75),                        # |v_h| = 0.2 = l_vhc
+    ({"vv": -0.1}, 0.75),                                    # l_vvc
+    ({"vv": 1.0}, 1.0),                                      # l_vv
+    ({"p": 30 * D}, 0.75),                                   # l_omegac
+    ({"p": 250 * D, "q": -250 * D}, 2.0),                    # both rate terms at l_omega
+    ({"n_saturated": 1.0}, 0.25),                            # f_l = 3/4
+    ({"n_saturated": 4.0}, 1.0),                             # f_l = 0
+])
+def test_each_component_at_its_boundary(kw, loss):
+    assert cycle(**kw) == pytest.approx(10.0 - loss, abs=1e-9)
+
+
+def test_numpy_twin_matches_the_numba_scalar():
+    rng = np.random.default_rng(3)
+    n = 200
+    args = [rng.normal(0, s, n) for s in (0.1, 0.1, 0.1, 1.0, 0.2, 0.2, 0.5, 0.5, 0.3, 2.0, 2.0)]
+    args.append(rng.integers(0, 5, n).astype(float))
+    vec = f_cycle_np(*args)
+    scal = np.array([f_cycle(*(a[i] for a in args), DEFAULT_LIMITS) for i in range(n)])
+    np.testing.assert_allclose(vec, scal, rtol=0, atol=1e-12)
+    parts = components_np(*args)
+    assert set(parts) == {"f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l"}
+    assert np.all((vec >= 0) & (vec <= 10))
+
+
+def test_wrap_is_atan2_of_sin_cos():
+    for a in (-7.0, -math.pi, 0.3, math.pi, 10.0):
+        assert wrap(a) == pytest.approx(math.atan2(math.sin(a), math.cos(a)))
