@@ -14,14 +14,14 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from esm.control.gains import HAND_TUNED  # noqa: E402
-from esm.rigs.base import Activity, Commands  # noqa: E402
-from esm.rigs.sim import kernel  # noqa: E402
-from esm.rigs.sim.profile import load_profile  # noqa: E402
-from esm.rigs.sim.rig import SimRig  # noqa: E402
-from esm.signals import N_SIGNALS  # noqa: E402
+from esm.control.gains import HAND_TUNED
+from esm.rigs.base import Activity, Commands
+from esm.rigs.sim import kernel
+from esm.rigs.sim.profile import load_profile
+from esm.rigs.sim.rig import SimRig
+from esm.signals import N_SIGNALS
 
 
 def bench(batch: int, ticks: int, repeats: int, profile_path: str) -> dict[str, float]:

@@ -6,10 +6,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from esm.rigs.base import Activity, Commands  # noqa: E402
-from esm.rigs.sim.profile import SimProfile, load_profile  # noqa: E402
-from esm.rigs.sim.rig import SimRig  # noqa: E402
-from esm.signals import N_SIGNALS  # noqa: E402
+from esm.rigs.base import Activity, Commands
+from esm.rigs.sim.profile import SimProfile, load_profile
+from esm.rigs.sim.rig import SimRig
+from esm.signals import N_SIGNALS
 
 
 @pytest.fixture(scope="session")

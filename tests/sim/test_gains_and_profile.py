@@ -74,11 +74,13 @@ def test_hexacopter_airframe_is_below_800_mm():
 
 def test_profile_rejects_unknown_fields_and_wrong_units(tmp_path):
     import yaml
-    data = yaml.safe_load(open(HEX))
+    with open(HEX) as fh:
+        text = fh.read()
+    data = yaml.safe_load(text)
     data["airframe"]["wingspan"] = "1 m"
     with pytest.raises(ValidationError, match="wingspan"):
         SimProfile.model_validate(data)
-    data = yaml.safe_load(open(HEX))
+    data = yaml.safe_load(text)
     data["airframe"]["mass"] = "1.7 m"
     with pytest.raises((ValidationError, UnitError)):
         SimProfile.model_validate(data)

@@ -45,6 +45,8 @@ Model choices (documented here, numbers in the rig profile)
   integration (no integration while the output is saturated in the error's direction) and a
   clamp |K_i * integral| <= output limit; integrals are zeroed whenever the loop is not flying.
   An output beyond its limit (+-delta_limit PWM) is clamped and counted for f_l.
+- Fitness accumulates on ticks whose `scoring` flag is set, except during RESET (which clears
+  it).
 - Height loop output delta_T is added to `collective_trim_pwm`. LAND drives the height error to
   -limit until the vehicle is landed, then idles.
 - Noise: approximately Gaussian (sum of 4 16-bit uniforms from one xorshift64* draw, tails at
@@ -58,7 +60,7 @@ import math
 import numba
 import numpy as np
 
-from esm.fitness.appendix_a import f_cycle, wrap
+from esm.fitness.appendix_a import f_cycle
 from esm.rigs.sim import layout as L
 
 LAYOUT_VERSION = 3  # keep equal to layout.LAYOUT_VERSION; editing this file refreshes numba's cache
@@ -182,9 +184,9 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     if act == RESET:
         reset_vehicle(s, rng, i, prm)
         ev |= L.EV_RESET_DONE
-    armed = act == ARM or act == CLIMB or act == TRACK or act == LAND
+    armed = ARM <= act <= LAND  # ARM, CLIMB, TRACK, LAND
     s[L.S_ARMED] = 1.0 if armed else 0.0
-    flying = act == CLIMB or act == TRACK or (act == LAND and s[L.S_LANDED] == 0.0)
+    flying = CLIMB <= act <= TRACK or (act == LAND and s[L.S_LANDED] == 0.0)
 
     # ------------------------------------------------------------ controller (nested PID)
     lo, hi = prm[L.P_PWM_MIN], prm[L.P_PWM_MAX]
@@ -278,6 +280,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
             tx -= mot[k, L.M_Y] * tk
             ty += mot[k, L.M_X] * tk
             tz -= mot[k, L.M_SPIN] * kq * w2
+        pn0, pe0 = pn, pe
         rvn, rve, rvd = vn - wind_n, ve - wind_e, vd - wind_d
         c = c_lin + c_quad * math.sqrt(rvn * rvn + rve * rve + rvd * rvd)
         vn += h * (-thrust * r02 - c * rvn) / m
@@ -307,6 +310,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
                 vd = 0.0
             if thrust * (1.0 - 2.0 * (qx * qx + qy * qy)) < m * grav:
                 landed = 1.0
+                pn, pe = pn0, pe0  # static friction: no sliding
                 vn, ve, vd, wx, wy, wz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
                 yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
                 qw, qx, qy, qz = math.cos(0.5 * yaw_c), 0.0, 0.0, math.sin(0.5 * yaw_c)
@@ -403,7 +407,8 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     acc = s[L.S_RF_ACC] + prm[L.P_RF_RATE] * dt
     if acc >= 1.0:
         acc -= 1.0
-        rf = -pd / max(math.cos(roll_t) * math.cos(pitch_t), 0.1) + prm[L.P_RF_SIGMA] * _gauss(rng, i)
+        rf = -pd / max(math.cos(roll_t) * math.cos(pitch_t), 0.1)
+        rf += prm[L.P_RF_SIGMA] * _gauss(rng, i)
         if prm[L.P_SPIKE_PROB] > 0.0 and _rand(rng, i) < prm[L.P_SPIKE_PROB]:
             rf += prm[L.P_SPIKE_MAG]
         innov = rf * math.cos(mr) * math.cos(mp) - hf
@@ -461,7 +466,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     s[L.S_CAM_ACC] = cacc
 
     # ------------------------------------------------------------ fitness (Appendix A)
-    if scoring:
+    if scoring and act != RESET:
         s[L.S_FITNESS] += f_cycle(
             nsp - s[L.S_N_EST], esp - s[L.S_E_EST], hsp - hf, ysp - my,
             s[L.S_ROLL_SP] - mr, s[L.S_PITCH_SP] - mp,

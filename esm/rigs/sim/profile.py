@@ -193,7 +193,8 @@ class SimProfile(_M):
     def hover_pwm(self) -> float:
         """PWM at which the motors together carry the weight (no ground effect)."""
         m = self.motors
-        w = math.sqrt(self.airframe.mass * self.simulation.gravity / (self.n_motors * m.thrust_coefficient))
+        weight = self.airframe.mass * self.simulation.gravity
+        w = math.sqrt(weight / (self.n_motors * m.thrust_coefficient))
         frac = (w - m.omega_idle) / (m.omega_max - m.omega_idle)
         return m.pwm_min + frac * (m.pwm_max - m.pwm_min)
 
@@ -211,7 +212,8 @@ class SimProfile(_M):
         p[L.P_WMAX], p[L.P_WIDLE] = m.omega_max, m.omega_idle
         p[L.P_PWM_MIN], p[L.P_PWM_MAX] = m.pwm_min, m.pwm_max
         p[L.P_PWM_TRIM], p[L.P_DELTA_LIM] = c.collective_trim_pwm, c.delta_limit_pwm
-        p[L.P_ROTOR_R], p[L.P_ROTOR_DZ], p[L.P_GE_CAP] = m.rotor_radius, a.rotor_height, m.ground_effect_cap
+        p[L.P_ROTOR_R], p[L.P_ROTOR_DZ] = m.rotor_radius, a.rotor_height
+        p[L.P_GE_CAP] = m.ground_effect_cap
         p[L.P_DRAG_LIN], p[L.P_DRAG_QUAD] = self.aero.drag_linear, self.aero.drag_quadratic
         p[L.P_DRAG_ROT] = self.aero.rotational_damping
         p[L.P_H_REST], p[L.P_TETHER_DZ] = a.rest_height, a.tether_offset
@@ -224,7 +226,8 @@ class SimProfile(_M):
         p[L.P_CAM_LAT] = round(s.camera_latency * self.simulation.control_rate)
         p[L.P_FAN_N], p[L.P_FAN_E], p[L.P_FAN_AZ0] = f.north, f.east, f.azimuth
         p[L.P_FAN_SWEEP], p[L.P_FAN_PERIOD], p[L.P_FAN_SPEED] = f.sweep, f.period, f.speed
-        p[L.P_FAN_BEAM], p[L.P_TURB_SIGMA], p[L.P_TURB_TAU] = f.beam_width, f.turbulence, f.turbulence_time
+        p[L.P_FAN_BEAM] = f.beam_width
+        p[L.P_TURB_SIGMA], p[L.P_TURB_TAU] = f.turbulence, f.turbulence_time
         p[L.P_I_IDLE], p[L.P_I_HOVER] = self.power.idle_current, self.power.hover_current
         p[L.P_T_HOVER] = a.mass * self.simulation.gravity / self.n_motors
         p[L.P_DROP_RATE], p[L.P_DROP_DUR] = fl.camera_dropout_rate, fl.camera_dropout_duration

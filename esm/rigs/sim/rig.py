@@ -56,7 +56,8 @@ class SimRig:
         lim = DEFAULT_LIMITS if fitness_limits is None else fitness_limits
         self.limits = np.ascontiguousarray(lim, dtype=np.float64)
         if self.limits.shape != (N_LIMITS,):
-            raise ValueError(f"fitness_limits: expected shape ({N_LIMITS},), got {self.limits.shape}")
+            raise ValueError(
+                f"fitness_limits: expected shape ({N_LIMITS},), got {self.limits.shape}")
         self.rows = np.array([INDEX[n] for n in _KERNEL_ORDER], dtype=np.int64)
         self.capabilities = RigCapabilities(
             max_batch=1_000_000, realtime=False, events=tuple(L.EVENT_BITS))
@@ -110,7 +111,8 @@ class SimRig:
         """Advance `n_ticks` ticks with constant commands in one kernel call; signals hold the
         last tick; events are those raised in any of the ticks (one per vehicle and name)."""
         if signals.shape != (N_SIGNALS, self.batch):
-            raise ValueError(f"signals: expected shape ({N_SIGNALS}, {self.batch}), got {signals.shape}")
+            raise ValueError(
+                f"signals: expected shape ({N_SIGNALS}, {self.batch}), got {signals.shape}")
         self.events[:] = 0
         kernel.step_batch(
             self.state, self.rng, self.gains, self.params, self.motors, self.limits,
