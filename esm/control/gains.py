@@ -104,7 +104,8 @@ def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
 
 #: a hand-tuned gain set for the default hexacopter profile (rigs/sim-hexacopter.yaml), found by
 #: linearising the rig (see the derivation below) and checked in tests/sim: it hovers at 20 cm on
-#: the 22 cm tether and flies the OSE waypoints without hitting a termination threshold.
+#: the 22 cm tether and flies the OSE waypoints without hitting a termination threshold, scoring
+#: ~122-124k of 150k on OSE (hexacopter; ~120k on the quadrotor profile).
 #: Derivation (hexacopter profile, hover near 1520 PWM):
 #:  roll/pitch: 1 PWM of delta_phi -> ~0.27 rad/s^2; P 300 -> w_n ~ 9 rad/s, D 40 -> zeta ~ 0.6.
 #:  yaw: 1 PWM -> ~0.017 rad/s^2; P 600, D 200 (slow on purpose: yaw is not critical).

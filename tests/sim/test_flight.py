@@ -119,3 +119,32 @@ def test_reset_activity_returns_to_the_start_pose(hex_profile):
     assert sig[INDEX["fitness"], 0] == 0.0
     assert abs(sig[INDEX["yaw"], 0]) <= hex_profile.controller.reset_yaw + 0.01
     assert rig.truth[L.T_N, 0] == 0.0 and rig.truth[L.T_E, 0] == 0.0
+
+
+def test_land_descends_and_touches_down(hex_profile):
+    rig = make_rig(hex_profile, n=1, gains=HAND_TUNED)
+    sig = signals(1)
+    rig.advance(commands(1, Activity.TRACK, h=0.2), sig, 250 * 4)
+    assert sig[INDEX["landed"], 0] == 0.0
+    rig.advance(commands(1, Activity.LAND), sig, 250 * 6)
+    assert sig[INDEX["landed"], 0] == 1.0 and sig[INDEX["armed"], 0] == 1.0
+    assert rig.truth[L.T_H, 0] == hex_profile.airframe.rest_height
+
+
+def test_saturated_outputs_are_counted_for_f_l(hex_profile):
+    rig = make_rig(hex_profile, n=1, gains=HAND_TUNED * 50.0)
+    sig = signals(1)
+    cmd = commands(1, Activity.TRACK, h=0.5, yaw=1.0)
+    rig.advance(cmd, sig, 5)
+    assert rig.state[L.S_NSAT, 0] >= 2  # yaw and height at least
+
+
+def test_vehicles_that_are_not_running_are_left_untouched(hex_profile):
+    rig = make_rig(hex_profile, n=2, gains=HAND_TUNED)
+    sig = signals(2)
+    cmd = commands(2, Activity.TRACK)
+    cmd.running[1] = False
+    before = rig.state[:, 1].copy()
+    rig.advance(cmd, sig, 100)
+    np.testing.assert_array_equal(rig.state[:, 1], before)
+    assert not np.array_equal(rig.state[:, 0], before)

@@ -63,7 +63,9 @@ import numpy as np
 from esm.fitness.appendix_a import f_cycle
 from esm.rigs.sim import layout as L
 
-LAYOUT_VERSION = 3  # keep equal to layout.LAYOUT_VERSION; editing this file refreshes numba's cache
+# numba caches on disk keyed on this file only: after editing layout.py or
+# esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
+LAYOUT_VERSION = 3  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
