@@ -393,6 +393,9 @@ class _Checker:
             kw = node.keywords[0]
             raise GuardError(f"keyword argument '{kw.arg}=' is not allowed",
                              self.s.span(kw)[0])  # fmt: skip
+        for a in node.args:
+            if isinstance(a, ast.Starred):
+                raise self.reject(a, _NOT_ALLOWED[ast.Starred])
         lo, hi = _FUNCS[f]
         if not lo <= len(node.args) <= hi:
             want = str(lo) if lo == hi else (f"{lo} or {hi}" if hi < 10 else f"at least {lo}")
@@ -552,11 +555,11 @@ def compile_guard(text: str, vocabulary: Mapping[str, Dimension] | None = None,
         top = checker.cond(tree.body)
         folded = _fold(top.node)
         fn = _root(folded)
+        ops: list[int] = []
+        args: list[float] = []
+        _rpn(folded, ops, args)
     except RecursionError:
         raise GuardError("guard is too deeply nested", 0) from None
-    ops: list[int] = []
-    args: list[float] = []
-    _rpn(folded, ops, args)
     ops_a, args_a = np.array(ops, dtype=np.int32), np.array(args, dtype=np.float64)
     ops_a.flags.writeable = args_a.flags.writeable = False
     return Guard(text, frozenset(checker.read), ops_a, args_a, fn)
