@@ -252,10 +252,15 @@ def test_error_columns_refer_to_original_text_after_quantities() -> None:
         "6 has no unit; write e.g. '6 deg'", text.index("6"))
 
 
-def test_syntax_error_column_after_non_ascii_text() -> None:
+def test_non_ascii_names_are_rejected_and_columns_count_characters() -> None:
+    # the parser would NFKC-normalise names (fullwidth 'ｈ' -> 'h', '＿' -> '_'): reject them
+    for text, column in [("ｈ > 1 m", 0), ("h > 1 m and ｈ > 0", 12), ("h > 1 m and ＿Q0", 12)]:
+        with pytest.raises(GuardError, match="non-ASCII name|unexpected character") as info:
+            compile_guard(text)
+        assert info.value.column == column
     with pytest.raises(GuardError) as info:
-        compile_guard("ħ > 1 m and h >")
-    assert info.value.column == len("ħ > 1 m and h >")
+        compile_guard("'ħ' > 1 m and h >")
+    assert info.value.column == len("'ħ' > 1 m and h >")
 
 
 def test_literal_zero_takes_any_dimension_but_other_bare_numbers_do_not() -> None:

@@ -121,6 +121,8 @@ def _rewrite(text: str) -> _Source:
                 raise GuardError("comments ('#') are not allowed", col)
             if tok.type == tokenize.NAME and s.startswith("_"):
                 raise GuardError(f"names starting with '_' are not allowed: '{s}'", col)
+            if tok.type == tokenize.NAME and not s.isascii():  # the parser would NFKC-fold it
+                raise GuardError(f"non-ASCII name '{s}' is not allowed", col)
             if tok.type == tokenize.OP and s in "([{":
                 stack.append((s, col))
             elif tok.type == tokenize.OP and s in pairs:
