@@ -255,7 +255,7 @@ def test_error_columns_refer_to_original_text_after_quantities() -> None:
 def test_non_ascii_names_are_rejected_and_columns_count_characters() -> None:
     # the parser would NFKC-normalise names (fullwidth 'ｈ' -> 'h', '＿' -> '_'): reject them
     for text, column in [("ｈ > 1 m", 0), ("h > 1 m and ｈ > 0", 12), ("h > 1 m and ＿Q0", 12)]:
-        with pytest.raises(GuardError, match="non-ASCII name|unexpected character") as info:
+        with pytest.raises(GuardError, match=r"non-ASCII name|unexpected character") as info:
             compile_guard(text)
         assert info.value.column == column
     with pytest.raises(GuardError) as info:
@@ -265,5 +265,5 @@ def test_non_ascii_names_are_rejected_and_columns_count_characters() -> None:
 
 def test_literal_zero_takes_any_dimension_but_other_bare_numbers_do_not() -> None:
     assert holds("h > 0 and roll < 0 and h + 0 > 0.0", h=[1.0], roll=[-1.0]) == [True]
-    with pytest.raises(GuardError, match="0.5 has no unit"):
+    with pytest.raises(GuardError, match=r"0\.5 has no unit"):
         compile_guard("h > 0.5")

@@ -178,7 +178,7 @@ def num(draw: st.DrawFn, dim: Dimension, depth: int) -> str:
 def cond(draw: st.DrawFn, depth: int) -> str:
     choice = draw(st.integers(0, 6 if depth > 0 else 2))
     if choice == 0:
-        return draw(st.sampled_from(FLAGS + ["true", "false"]))
+        return draw(st.sampled_from([*FLAGS, "true", "false"]))
     if choice in (1, 2):
         dim = draw(st.sampled_from(DIMS))
         ops = draw(st.lists(st.sampled_from(["<", "<=", ">", ">=", "==", "!="]), min_size=1,

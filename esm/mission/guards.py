@@ -115,8 +115,9 @@ def _rewrite(text: str) -> _Source:
             if tok.type == tokenize.ERRORTOKEN:
                 if s.isspace():
                     continue
-                what = "unterminated string literal" if s in "'\"" else f"unexpected character {s!r}"
-                raise GuardError(what, col)
+                quote = s in "'\""
+                raise GuardError("unterminated string literal" if quote
+                                 else f"unexpected character {s!r}", col)  # fmt: skip
             if tok.type == tokenize.COMMENT:
                 raise GuardError("comments ('#') are not allowed", col)
             if tok.type == tokenize.NAME and s.startswith("_"):
@@ -141,6 +142,7 @@ def _rewrite(text: str) -> _Source:
     i = 0
     while i < len(toks):
         j = _unit_end(toks, i) if toks[i].type == tokenize.NUMBER else i
+        col = toks[i].start[1]
         if j > i:
             unit = "".join(t.string for t in toks[i + 1 : j + 1])
             try:
@@ -148,9 +150,9 @@ def _rewrite(text: str) -> _Source:
                 factor, dim = parse_unit(unit)
                 value = float(number.real) * factor
             except (ValueError, SyntaxError, UnitError, OverflowError):
-                raise GuardError(f"invalid quantity '{toks[i].string} {unit}'", toks[i].start[1])
+                raise GuardError(f"invalid quantity '{toks[i].string} {unit}'", col) from None
             if number.imag:
-                raise GuardError(f"complex number '{toks[i].string}' is not allowed", toks[i].start[1])
+                raise GuardError(f"complex number '{toks[i].string}' is not allowed", col)
             pieces.append((toks[i].start[1], toks[j].end[1], f"_Q{len(quantities)}"))
             quantities.append((value, dim))
         i = j + 1
@@ -180,11 +182,11 @@ def _is_unit(toks: Sequence[tokenize.TokenInfo], k: int) -> bool:
 def _unit_end(toks: Sequence[tokenize.TokenInfo], i: int) -> int:
     """Index of the last token of the unit run after the number `toks[i]` (i when none)."""
     nxt = toks[i + 1] if i + 1 < len(toks) else None
-    if nxt is not None and nxt.type == tokenize.NAME and not keyword.iskeyword(nxt.string):
-        if nxt.string not in UNITS:
-            known = ", ".join(sorted(UNITS))
-            hint = did_you_mean(nxt.string, UNITS)
-            raise GuardError(f"unknown unit '{nxt.string}'{hint}; known units: {known}", nxt.start[1])
+    if (nxt is not None and nxt.type == tokenize.NAME and not keyword.iskeyword(nxt.string)
+            and nxt.string not in UNITS):  # fmt: skip
+        known = ", ".join(sorted(UNITS))
+        hint = did_you_mean(nxt.string, UNITS)
+        raise GuardError(f"unknown unit '{nxt.string}'{hint}; known units: {known}", nxt.start[1])
     if not _is_unit(toks, i + 1):
         return i
     j = i + 1
@@ -250,7 +252,8 @@ _NOT_ALLOWED = {
     ast.List: "list", ast.Tuple: "tuple (',')", ast.Set: "set", ast.Dict: "dict",
     ast.Await: "await", ast.Yield: "yield", ast.YieldFrom: "yield", ast.Slice: "slice",
     ast.Pow: "operator '**'", ast.Mod: "operator '%'; % directly after a number means percent",
-    ast.FloorDiv: "operator '//'", ast.MatMult: "operator '@'", ast.BitAnd: "operator '&'; use 'and'",
+    ast.FloorDiv: "operator '//'", ast.MatMult: "operator '@'",
+    ast.BitAnd: "operator '&'; use 'and'",
     ast.BitOr: "operator '|'; use 'or'", ast.BitXor: "operator '^'", ast.LShift: "operator '<<'",
     ast.RShift: "operator '>>'", ast.Invert: "operator '~'; use 'not'", ast.Is: "operator 'is'",
     ast.IsNot: "operator 'is not'", ast.In: "operator 'in'", ast.NotIn: "operator 'not in'",
@@ -265,7 +268,8 @@ _FUNCS = {"abs": (1, 1), "min": (2, 99), "max": (2, 99), "hypot": (2, 3), "wrap"
 class _Checker:
     def __init__(self, source: _Source, text: str, vocabulary: Mapping[str, Dimension],
                  flags: AbstractSet[str], index: Mapping[str, int]):  # fmt: skip
-        self.s, self.text, self.vocab, self.flags, self.index = source, text, vocabulary, flags, index
+        self.s, self.text, self.vocab = source, text, vocabulary
+        self.flags, self.index = flags, index
         self.read: set[str] = set()
 
     def reject(self, node: ast.AST, what: str) -> GuardError:
@@ -503,25 +507,22 @@ def _closure(n: _Node) -> Callable[[np.ndarray], Any]:
     return lambda v: f(ga(v), gb(v))
 
 
-def _root(n: _Node) -> Callable[[np.ndarray], Any]:
+def _root(n: _Node, quiet: bool) -> Callable[[np.ndarray], Any]:
+    """The evaluation function of a whole guard; `quiet` silences numpy float warnings."""
     if n.op == Op.CONST:
         c = n.value != 0
         return lambda v: c
     if n.op == Op.SIGNAL:  # a flag alone cannot reach here (wrapped in _TRUTH), but be safe
         n = _Node(_TRUTH, (n,))
     fn = _closure(n)
-    if _NOISY & set(_ops_of(n)):
+    if not quiet:
+        return fn
 
-        def quiet(v: np.ndarray) -> Any:
-            with np.errstate(all="ignore"):
-                return fn(v)
+    def silenced(v: np.ndarray) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(v)
 
-        return quiet
-    return fn
-
-
-def _ops_of(n: _Node) -> list[int]:
-    return [op for k in n.kids for op in _ops_of(k)] + [n.op]
+    return silenced
 
 
 def _rpn(n: _Node, ops: list[int], args: list[float]) -> None:
@@ -556,10 +557,10 @@ def compile_guard(text: str, vocabulary: Mapping[str, Dimension] | None = None,
     try:
         top = checker.cond(tree.body)
         folded = _fold(top.node)
-        fn = _root(folded)
         ops: list[int] = []
         args: list[float] = []
         _rpn(folded, ops, args)
+        fn = _root(folded, quiet=bool(_NOISY.intersection(ops)))
     except RecursionError:
         raise GuardError("guard is too deeply nested", 0) from None
     ops_a, args_a = np.array(ops, dtype=np.int32), np.array(args, dtype=np.float64)
@@ -613,8 +614,9 @@ def evaluate_programs_numba(ops: np.ndarray, args: np.ndarray, starts: np.ndarra
     imported (and the kernel compiled) on first use."""
     if not _KERNEL:
         _KERNEL.append(_build_kernel())
-    return _KERNEL[0](np.ascontiguousarray(ops, np.int32), np.ascontiguousarray(args, np.float64),
-                      np.ascontiguousarray(starts, np.int64), np.ascontiguousarray(values, np.float64))
+    c = np.ascontiguousarray
+    return _KERNEL[0](c(ops, np.int32), c(args, np.float64), c(starts, np.int64),
+                      c(values, np.float64))  # fmt: skip
 
 
 def _build_kernel() -> Callable[..., np.ndarray]:
@@ -637,12 +639,12 @@ def _build_kernel() -> Callable[..., np.ndarray]:
                 top = 0
                 for k in range(starts[p], starts[p + 1]):
                     op = ops[k]
-                    if op == C or op == S:
+                    if op in (C, S):
                         stack[top] = args[k] if op == C else values[int(args[k]), n]
                         top += 1
                         continue
                     x = stack[top - 1]
-                    if op == NEG or op == ABS or op == NOT or op == WRAP or op == SQRT:
+                    if op in (NEG, ABS, NOT, WRAP, SQRT):
                         if op == NEG:
                             r = -x
                         elif op == ABS:
@@ -678,9 +680,9 @@ def _build_kernel() -> Callable[..., np.ndarray]:
                         elif op == AND + 1:
                             c = a != 0 or b != 0
                         else:
-                            c = ((op == LT and a < b) or (op == LE and a <= b) or (op == GT and a > b)
-                                 or (op == GE and a >= b) or (op == EQ and a == b)
-                                 or (op == NE and a != b))
+                            c = ((op == LT and a < b) or (op == LE and a <= b)
+                                 or (op == GT and a > b) or (op == GE and a >= b)
+                                 or (op == EQ and a == b) or (op == NE and a != b))
                         r = 1.0 if c else 0.0
                     stack[top - 1] = r
                 out[p, n] = stack[0] != 0
