@@ -80,7 +80,7 @@ def test_unknown_rig_plugin_lists_installed(tmp_path: Path, capsys: pytest.Captu
     from esm.errors import EsmError
     from esm.plugins import RIGS, load_plugin
 
-    with pytest.raises(EsmError, match="no esm.rigs plugin named 'scriptd'; did you mean 'scripted'"):
+    with pytest.raises(EsmError, match=r"no esm\.rigs plugin named 'scriptd'; did you mean 'scripted'"):
         load_plugin(RIGS, "scriptd")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -34,7 +35,7 @@ def test_nominal_flight_completes_and_legs_last_exactly_their_hold_time(ose) -> 
     legs = [(t, p) for t, p in rec.entered if "/leg" in p and not p.endswith("/legs")]
     assert [p.rsplit("/", 1)[1] for _, p in legs] == [f"leg{k}" for k in range(1, 7)]
     starts = [t for t, _ in legs]
-    assert [round(b - a, 6) for a, b in zip(starts, starts[1:], strict=False)] == [10.0] * 5
+    assert [round(b - a, 6) for a, b in itertools.pairwise(starts)] == [10.0] * 5
 
 
 @pytest.mark.parametrize("leg", range(1, 7))
@@ -66,7 +67,9 @@ def test_erroneous_attempt_is_not_scored_and_the_candidate_flies_again(ose) -> N
 
 
 def test_retry_budget_ends_in_gave_up(tmp_path: Path) -> None:
-    spec = (TRAJ / "dropout.yaml").read_text().replace("{at: 8 s, event: tracking_lost}", "{at: 8 s, event: tracking_lost}\n  - {at: 12 s, event: tracking_lost}\n  - {at: 16 s, event: tracking_lost}\n  - {at: 20 s, event: tracking_lost}")
+    more = "".join(f"\n  - {{at: {t} s, event: tracking_lost}}" for t in (12, 16, 20))
+    spec = (TRAJ / "dropout.yaml").read_text().replace("{at: 8 s, event: tracking_lost}",
+                                                       "{at: 8 s, event: tracking_lost}" + more)
     path = tmp_path / "many.yaml"
     path.write_text(spec)
     (rec,) = fly(load_mission(ROOT / "missions/ose.yaml"), path)

@@ -14,7 +14,7 @@ from esm.mission.load import load_mission
 HERE = Path(__file__).parent / "missions"
 ROOT = Path(__file__).parent.parent
 INVALID = sorted(HERE.glob("invalid_*.yaml"))
-SHIPPED = sorted((ROOT / "missions").glob("*.yaml")) + [ROOT / "missions/library/paper.yaml"]
+SHIPPED = [*sorted((ROOT / "missions").glob("*.yaml")), ROOT / "missions/library/paper.yaml"]
 
 
 def expected_lines(path: Path) -> list[str]:

@@ -78,7 +78,7 @@ def bench_engine(batches: list[int], ticks: int, repeats: int) -> list[dict]:
         plan = engine._plan()
         out.append({"batch": n, "us_per_tick": round(statistics.median(samples), 2),
                     "us_per_vehicle_tick": round(statistics.median(samples) / n, 4),
-                    "transitions_evaluated": int(len(plan.ids)), "repeats": repeats, "ticks": ticks})
+                    "transitions_evaluated": len(plan.ids), "repeats": repeats, "ticks": ticks})
     return out
 
 

@@ -298,7 +298,8 @@ class BatchEngine:
         attempt.end_s = now
         attempt.outcome = outcome
         attempt.reason = reason
-        attempt.fitness = float(self.values[_I["fitness"], vehicle]) if self.commands.scoring[vehicle] else attempt.fitness
+        if self.commands.scoring[vehicle]:
+            attempt.fitness = float(self.values[_I["fitness"], vehicle])
         if outcome is Outcome.ERRONEOUS:
             attempt.scored = False
             attempt.fitness = 0.0

@@ -7,7 +7,7 @@ reachability, envelopes) live in `esm.mission.validate`; this module checks shap
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
@@ -179,7 +179,7 @@ class Criterion(Strict):
     doc: str | None = None
 
 
-class Record(str, Enum):
+class Record(StrEnum):
     """How a transition ends the current attempt, if it does."""
 
     COMPLETED = "completed"
@@ -273,7 +273,7 @@ class State(Strict):
         return self
 
 
-class HandoverRule(str, Enum):
+class HandoverRule(StrEnum):
     FIRST_SUCCESS = "first_success"
     ALL_SUCCESSFUL = "all_successful"
 

@@ -17,7 +17,7 @@ from esm.plugins import RIGS, load_plugin
 
 def profile_dirs(mission_path: Path) -> list[Path]:
     here = mission_path.resolve().parent
-    dirs = [parent / "rigs" for parent in (here, *here.parents)][:4] + [Path.cwd() / "rigs"]
+    dirs = [*[parent / "rigs" for parent in (here, *here.parents)][:4], Path.cwd() / "rigs"]
     seen: list[Path] = []
     for d in dirs:
         if d.is_dir() and d not in seen:
