@@ -104,6 +104,7 @@ class BatchEngine:
         self._final = np.array([self.tree.states[p].kind is Kind.FINAL for p in self.leaves])
         self._depth_max = max(s.depth for s in self.tree.states.values()) + 1
         self._plans: dict[tuple[int, ...], _Plan] = {}
+        self._current: _Plan | None = None
 
         n = batch
         self.values = np.zeros((N_SIGNALS, n))
@@ -179,6 +180,9 @@ class BatchEngine:
         sp[3] = _wrap(sp[3])
 
     def _plan(self) -> _Plan:
+        """The plan for the occupied leaves; recomputed only after a vehicle changed leaf."""
+        if self._current is not None:
+            return self._current
         occupied = tuple(np.unique(self.leaf[self.running]).tolist())
         plan = self._plans.get(occupied)
         if plan is None:
@@ -197,6 +201,7 @@ class BatchEngine:
             plan = _Plan(ids, len(occupied) == 1, full_rank < _BIG, full_rank, plain, sorted(timed.items()), events,
                          np.zeros((len(ids), self.n), bool))
             self._plans[occupied] = plan
+        self._current = plan
         return plan
 
     def _evaluate_and_fire(self, now: float) -> None:
@@ -250,6 +255,7 @@ class BatchEngine:
         if node.kind is not Kind.COMPOUND:
             leaf = self._leaf_id[path]
             self.leaf[vehicle] = leaf
+            self._current = None
             self.commands.activity[vehicle] = self._activity[leaf]
             if self._final[leaf]:
                 self.running[vehicle] = False
