@@ -46,7 +46,7 @@ class LoadedMission:
 
 def load_mission(path: str | Path) -> LoadedMission:
     path = Path(path)
-    source, files = _compose(path, root=path.resolve().parent, seen=())
+    source, files = _compose(path, root=path.resolve().parent, seen=(), root_shown=str(path.parent))
     try:
         mission = Mission.model_validate(source.data)
     except ValidationError as exc:
@@ -68,7 +68,7 @@ def load_mission(path: str | Path) -> LoadedMission:
 # -- extends ------------------------------------------------------------------------------------
 
 
-def _compose(path: Path, root: Path, seen: tuple[Path, ...]) -> tuple[Source, tuple[Path, ...]]:
+def _compose(path: Path, root: Path, seen: tuple[Path, ...], root_shown: str) -> tuple[Source, tuple[Path, ...]]:
     """Load `path` and, if it says `extends: other.yaml`, merge it over that file (mappings merge
     key by key, everything else is replaced). Paths are relative to the extending file and must
     stay under the top mission's folder."""
@@ -82,7 +82,7 @@ def _compose(path: Path, root: Path, seen: tuple[Path, ...]) -> tuple[Source, tu
         raise EsmError(Problem(where, "extends", f"expected a relative path to a .yaml file, got {target!r}"))
     base_path = (path.parent / target).resolve()
     if Path(target).is_absolute() or not base_path.is_relative_to(root):
-        raise EsmError(Problem(where, "extends", f"'{target}' must be a relative path inside {root}"))
+        raise EsmError(Problem(where, "extends", f"'{target}' must be a relative path inside {root_shown}"))
     if base_path in seen or base_path == path.resolve():
         raise EsmError(Problem(where, "extends", f"'{target}' extends itself (cycle)"))
     if len(seen) >= MAX_EXTENDS_DEPTH:
@@ -90,7 +90,7 @@ def _compose(path: Path, root: Path, seen: tuple[Path, ...]) -> tuple[Source, tu
     if not base_path.exists():
         raise EsmError(Problem(where, "extends", f"file '{target}' does not exist"))
     base_rel = Path(path.parent, target)
-    base, files = _compose(base_rel, root, (*seen, path.resolve()))
+    base, files = _compose(base_rel, root, (*seen, path.resolve()), root_shown)
     child = {k: v for k, v in data.items() if k != "extends"}
     merged = _merge(base.data if isinstance(base.data, dict) else {}, child)
     locations = dict(base.locations)
