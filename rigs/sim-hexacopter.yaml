@@ -3,6 +3,7 @@
 # (paper: section); the rest are typical values for a 550 mm hexacopter with 10" props, chosen so
 # that hover sits near the middle of the 1090-1950 PWM range. Units are written out and parsed by
 # esm.units; frames are body FRD, angles clockwise from the nose seen from above.
+plugin: sim                          # esm.rigs entry point (esm.rigs.sim.rig:SimRig)
 name: sim-hexacopter
 
 airframe:

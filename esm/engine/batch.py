@@ -306,8 +306,15 @@ class BatchEngine:
 
 def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
               seeds: Sequence[int] | None = None, clock: Clock | None = None,
-              max_s: float | None = None) -> list[VehicleRecord]:
-    """Connect `rig` for `batch` vehicles, run the mission stage to the end, close the rig."""
+              max_s: float | None = None, gains: np.ndarray | None = None) -> list[VehicleRecord]:
+    """Connect `rig` for `batch` vehicles, run the mission stage to the end, close the rig.
+
+    Order: connect -> preflight -> BatchEngine (configure_stage) -> [load(all, gains) ->
+    reset(all), when `gains: (batch, 18)` is given] -> run -> close."""
+    if gains is not None:
+        gains = np.asarray(gains, dtype=np.float64)
+        if gains.shape != (batch, 18):
+            raise ValueError(f"gains: expected shape ({batch}, 18), got {gains.shape}")
     seeds_arr = np.asarray(seeds if seeds is not None else range(batch), dtype=np.int64)
     rig.connect(batch, seeds_arr)
     try:
@@ -317,6 +324,10 @@ def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None 
 
             raise EsmError("rig preflight failed: " + "; ".join(problems))
         engine = BatchEngine(loaded, rig, batch, stage=stage, clock=clock)
+        if gains is not None:
+            vehicles = np.arange(batch)
+            rig.load(vehicles, gains)
+            rig.reset(vehicles)
         return engine.run(max_s)
     finally:
         rig.close()

@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from esm.errors import EsmError, Problem, did_you_mean
 
 from esm.rigs.sim import layout as L
 from esm.units import (
@@ -257,8 +258,59 @@ class SimProfile(_M):
         return self.model_copy(update=update)
 
 
+def profile_from_source(source: Any) -> SimProfile:
+    """`SimProfile` from a located YAML `esm.mission.yamlsrc.Source`; the rig-profile key
+    `plugin` is dropped. Every invalid field becomes one `Problem` at its file:line:column."""
+    data = source.data
+    if not isinstance(data, dict):
+        raise EsmError(Problem(source.where(()), "", "a rig profile is a mapping of sections"))
+    data = {k: v for k, v in data.items() if k != "plugin"}
+    try:
+        return SimProfile.model_validate(data)
+    except ValidationError as exc:
+        raise EsmError(_problems(exc, source, data)) from None
+
+
+def _problems(exc: ValidationError, source: Any, data: dict[str, Any]) -> list[Problem]:
+    out: list[Problem] = []
+    for err in exc.errors(include_url=False):
+        path: list[str | int] = []
+        node: Any = data
+        model: Any = SimProfile
+        for part in err["loc"]:
+            if isinstance(node, dict) and part in node:
+                node = node[part]
+            elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+                node = node[part]
+            else:
+                break
+            path.append(part)
+            field = getattr(model, "model_fields", {}).get(part) if isinstance(part, str) else None
+            model = field.annotation if field is not None else None
+        dotted = ".".join(str(p) for p in path)
+        kind = err["type"]
+        if kind == "extra_forbidden" and path:
+            key = str(path[-1])
+            parent = ".".join(str(p) for p in path[:-1])
+            owner: Any = SimProfile
+            for part in path[:-1]:
+                f = getattr(owner, "model_fields", {}).get(part)
+                owner = f.annotation if f is not None else None
+            known = list(getattr(owner, "model_fields", {}))
+            hint = did_you_mean(key, known) or (f"; expected one of: {', '.join(known)}" if known else "")
+            out.append(Problem(source.where(path, key=True), parent, f"unknown key '{key}'{hint}"))
+        elif kind == "missing":
+            out.append(Problem(source.where(path), dotted, f"missing required key '{err['loc'][-1]}'"))
+        else:
+            msg = err["msg"].removeprefix("Value error, ")
+            if kind not in ("value_error", "assertion_error"):
+                msg += f", got {err.get('input')!r}"
+            out.append(Problem(source.where(path), dotted, msg))
+    return out
+
+
 def load_profile(path: str | Path) -> SimProfile:
-    """Read a rig profile YAML (`yaml.safe_load`; the project's located loader replaces this)."""
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
-    return SimProfile.model_validate(data)
+    """Read a rig profile YAML with the located loader (`esm.mission.yamlsrc.load_yaml`)."""
+    from esm.mission.yamlsrc import load_yaml
+
+    return profile_from_source(load_yaml(Path(path)))

@@ -1,8 +1,16 @@
 """`SimRig`: the `esm.rigs.base.Rig` protocol around the batched numba kernel.
 
-Lifecycle: `SimRig(profile)` -> connect(batch, seeds) -> preflight() -> load(vehicles, gains)
--> reset(vehicles) -> step(commands, signals, dt_s) per tick (or advance(..., n_ticks) for many
-ticks with constant commands in one kernel call) -> close().
+Lifecycle (the engine's order): `SimRig(profile)` or `SimRig.from_profile(source)` ->
+connect(batch, seeds) -> preflight() -> configure_stage(tether, attach, limits) ->
+load(vehicles, gains) -> reset(vehicles) -> step(commands, signals, dt_s) per tick (or
+advance(..., n_ticks) for many ticks with constant commands in one kernel call) -> close().
+Gains are checked when a vehicle first flies (preflight runs before the engine loads them).
+
+Tether attachment: the profile's `airframe.tether_offset` is the default; `configure_stage`
+replaces it with the mission's `tethers.<name>.attach_below_centre` (the mission wins), for
+every vehicle of the batch. The fitness limits passed to `configure_stage` are in
+`esm.mission.schema.FitnessLimits` field order, which is the same order as
+`esm.fitness.appendix_a.LIMIT_NAMES` (l_yaw = l_psi, l_w = l_omega; checked in tests).
 Each vehicle owns a column of the state arrays and its own RNG stream seeded from `seeds[i]`,
 so a vehicle's run does not depend on the batch it is simulated in. The fan phase starts at a
 seed-dependent value and is never reset (paper: the fan is not reset between trials).
@@ -10,13 +18,15 @@ seed-dependent value and is never reset (paper: the fan is not reset between tri
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from esm.fitness.appendix_a import DEFAULT_LIMITS, N_LIMITS
-from esm.rigs.base import Commands, RigCapabilities, RigEvent
+from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent
 from esm.rigs.sim import kernel
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.profile import SimProfile
+from esm.rigs.sim.profile import SimProfile, profile_from_source
 from esm.signals import INDEX, N_SIGNALS, RIG_SIGNALS
 
 _KERNEL_ORDER = (
@@ -63,6 +73,13 @@ class SimRig:
             max_batch=1_000_000, realtime=False, events=tuple(L.EVENT_BITS))
         self.batch = 0
         self._loaded = np.zeros(0, dtype=bool)
+        self._all_loaded = False
+
+    @classmethod
+    def from_profile(cls, source: Any) -> SimRig:
+        """Build from a rig profile `esm.mission.yamlsrc.Source` (its `plugin:` key is dropped);
+        invalid fields raise `EsmError` located at file:line:column."""
+        return cls(profile_from_source(source))
 
     # ------------------------------------------------------------------ protocol
     def connect(self, batch: int, seeds: np.ndarray) -> None:
@@ -79,6 +96,7 @@ class SimRig:
         self.state[L.S_TETHER_L, :] = self.tether_length_m
         self.gains = np.zeros((batch, 18))
         self._loaded = np.zeros(batch, dtype=bool)
+        self._all_loaded = False
         self.truth = np.zeros((L.N_TRUTH, batch))
         self.events = np.zeros(batch, dtype=np.int64)
         self.reset(np.arange(batch))
@@ -87,16 +105,30 @@ class SimRig:
         problems = []
         if self.batch == 0:
             problems.append("sim rig: not connected (call connect(batch, seeds) first)")
-        elif not self._loaded.all():
-            missing = np.flatnonzero(~self._loaded)
-            problems.append(f"sim rig: no gains loaded for vehicles {missing[:10].tolist()}")
         return problems
+
+    def configure_stage(self, tether_length_m: float, attach_below_centre_m: float,
+                        fitness_limits: np.ndarray) -> None:
+        """Tether length for every vehicle, the attachment offset below the centre (overrides the
+        profile's `airframe.tether_offset`), and the Appendix A limits `(14,)` in
+        `FitnessLimits` order (== `appendix_a.LIMIT_NAMES` order)."""
+        lim = np.ascontiguousarray(fitness_limits, dtype=np.float64)
+        if lim.shape != (N_LIMITS,):
+            raise ValueError(f"fitness_limits: expected shape ({N_LIMITS},), got {lim.shape}")
+        if not tether_length_m > 0.0 or attach_below_centre_m < 0.0:
+            raise ValueError(f"tether: length {tether_length_m} m, attachment {attach_below_centre_m} m")
+        self.limits = lim
+        self.tether_length_m = float(tether_length_m)
+        self.params[L.P_TETHER_DZ] = float(attach_below_centre_m)
+        if self.batch:
+            self.state[L.S_TETHER_L, :] = self.tether_length_m
 
     def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None:
         vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1)
         gains = np.asarray(gains, dtype=np.float64).reshape(len(vehicles), 18)
         self.gains[vehicles] = gains
         self._loaded[vehicles] = True
+        self._all_loaded = bool(self._loaded.all())
 
     def reset(self, vehicles: np.ndarray) -> None:
         kernel.reset_batch(self.state, self.rng, self.params,
@@ -113,6 +145,8 @@ class SimRig:
         if signals.shape != (N_SIGNALS, self.batch):
             raise ValueError(
                 f"signals: expected shape ({N_SIGNALS}, {self.batch}), got {signals.shape}")
+        if not self._all_loaded:
+            self._check_gains(commands)
         self.events[:] = 0
         kernel.step_batch(
             self.state, self.rng, self.gains, self.params, self.motors, self.limits,
@@ -129,6 +163,14 @@ class SimRig:
     # ------------------------------------------------------------------ extras
     def set_tether_length(self, vehicles: np.ndarray, length_m: float) -> None:
         self.state[L.S_TETHER_L, np.asarray(vehicles, dtype=np.int64)] = length_m
+
+    def _check_gains(self, commands: Commands) -> None:
+        act = np.asarray(commands.activity)
+        flying = np.asarray(commands.running, bool) & (act >= Activity.CLIMB) & (act <= Activity.LAND)
+        missing = np.flatnonzero(flying & ~self._loaded)
+        if len(missing):
+            raise RuntimeError(f"sim rig: no gains loaded for vehicles {missing[:10].tolist()} "
+                               "(call load(vehicles, gains); run_batch(..., gains=...))")
 
     def _decode_events(self) -> list[RigEvent]:
         out: list[RigEvent] = []
