@@ -51,7 +51,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--trajectory", type=Path, action="append", default=[],
                    help="trajectory YAML for the scripted rig (repeat for several vehicles)")
     r.add_argument("--stage", help="stage name (default: the first)")
-    r.add_argument("--batch", type=int, default=None, help="vehicles in lockstep (default: one per trajectory)")
+    r.add_argument("--batch", type=int, default=None,
+                   help="vehicles in lockstep (default: one per trajectory; on a rig: 1, N copies of --gains)")
+    r.add_argument("--gains", default="hand_tuned", metavar="NAME_OR_FILE",
+                   help="controller gains on a rig: 'hand_tuned' (esm.control.gains.HAND_TUNED) or a YAML "
+                        "file mapping all 18 gain names (roll_P: 300, ...)")
+    r.add_argument("--seed", type=int, default=0, help="noise seed on a rig: vehicle v gets seed S+v")
     r.add_argument("--realtime", action="store_true", help="pace ticks at the control rate (wall clock)")
     r.add_argument("--json", action="store_true", help="print the records as JSON")
     r.set_defaults(func=_run)
@@ -123,7 +128,16 @@ def _run(args: argparse.Namespace) -> int:
     dt_s = 1.0 / loaded.mission.control_rate
     clock = RealTimeClock(dt_s) if args.realtime else SimClock(dt_s)
     wall0 = time.perf_counter()
-    records = run_batch(loaded, rig, batch, stage=stage, clock=clock)
+    if args.dry_run:
+        records = run_batch(loaded, rig, batch, stage=stage, clock=clock)
+    else:
+        import numpy as np
+
+        if batch < 1:
+            raise EsmError(f"--batch: expected at least 1, got {batch}")
+        gains = np.tile(_gains(args.gains), (batch, 1))
+        records = run_batch(loaded, rig, batch, stage=stage, clock=clock, gains=gains,
+                            seeds=[args.seed + v for v in range(batch)])
     wall_s = time.perf_counter() - wall0
     if args.json:
         print(json.dumps([_record_json(r) for r in records], indent=2))
@@ -134,12 +148,49 @@ def _run(args: argparse.Namespace) -> int:
                 print(f"  {t_s:9.3f} s  {path}")
             for k, attempt in enumerate(rec.attempts, 1):
                 scored = "" if attempt.scored else " (not scored)"
-                print(f"  attempt {k}: {attempt.describe()} at {attempt.end_s or 0:.3f} s{scored}")
+                fitness = "" if args.dry_run else f", fitness {attempt.fitness or 0.0:.1f}"
+                print(f"  attempt {k}: {attempt.describe()} at {attempt.end_s or 0:.3f} s{scored}{fitness}")
             print(f"  ended in {rec.final_state} at {rec.end_s or 0:.3f} s")
         print(f"{len(records)} vehicle(s), {clock.ticks} ticks, {wall_s:.2f} s wall", file=sys.stderr)
     if isinstance(clock, RealTimeClock):
         print(json.dumps(clock.stats()), file=sys.stderr)
     return EXIT_OK
+
+
+def _gains(spec: str):  # type: ignore[no-untyped-def]
+    """`hand_tuned` or a YAML file of all 18 gains by name -> `(18,)`; problems are located."""
+    import math
+
+    import numpy as np
+
+    from esm.control.gains import GAIN_INDEX, GAIN_NAMES, HAND_TUNED
+    from esm.errors import Problem, did_you_mean
+    from esm.mission.yamlsrc import load_yaml
+
+    if spec == "hand_tuned":
+        return np.array(HAND_TUNED)
+    path = Path(spec)
+    if not path.is_file():
+        raise EsmError(f"--gains: '{spec}' is neither 'hand_tuned' nor a file")
+    source = load_yaml(path)
+    data = source.data
+    if not isinstance(data, dict):
+        raise EsmError(Problem(source.where(()), "", "a gains file maps gain names to numbers (roll_P: 300)"))
+    problems = []
+    for key, value in data.items():
+        if key not in GAIN_INDEX:
+            problems.append(Problem(source.where((key,), key=True), "",
+                                    f"unknown gain '{key}'{did_you_mean(str(key), GAIN_NAMES)}"))
+        elif isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
+                or value < 0:
+            problems.append(Problem(source.where((key,)), str(key),
+                                    f"expected a non-negative number, got {value!r}"))
+    missing = [n for n in GAIN_NAMES if n not in data]
+    if missing:
+        problems.append(Problem(source.where(()), "", f"missing gains: {', '.join(missing)}"))
+    if problems:
+        raise EsmError(problems)
+    return np.array([float(data[n]) for n in GAIN_NAMES])
 
 
 def _record_json(rec) -> dict:  # type: ignore[no-untyped-def]
