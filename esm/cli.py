@@ -52,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="trajectory YAML for the scripted rig (repeat for several vehicles)")
     r.add_argument("--stage", help="stage name (default: the first)")
     r.add_argument("--batch", type=int, default=None,
-                   help="vehicles in lockstep (default: one per trajectory; on a rig: 1, N copies of --gains)")
+                   help="vehicles in lockstep (default: one per trajectory; on a rig: 1); N copies of --gains")
     r.add_argument("--gains", default="hand_tuned", metavar="NAME_OR_FILE",
                    help="controller gains on a rig: 'hand_tuned' (esm.control.gains.HAND_TUNED) or a YAML "
                         "file mapping all 18 gain names (roll_P: 300, ...)")

@@ -82,6 +82,52 @@ def bench_engine(batches: list[int], ticks: int, repeats: int) -> list[dict]:
     return out
 
 
+def _sim_engine(loaded, n: int):  # type: ignore[no-untyped-def]
+    """A SimRig + BatchEngine on OSE with HAND_TUNED, ticked through preflight and arm to leg1."""
+    from esm.control.gains import HAND_TUNED
+    from esm.rigs.profiles import open_rig
+
+    rig = open_rig(loaded.mission.rig, ROOT / "missions/ose.yaml")
+    rig.connect(n, np.arange(n))
+    engine = BatchEngine(loaded, rig, n)
+    rig.load(np.arange(n), np.tile(HAND_TUNED, (n, 1)))
+    rig.reset(np.arange(n))
+    engine.start()
+    while not any("leg1" in p for _, p in engine.records[0].entered):
+        engine.tick()
+    return rig, engine
+
+
+def bench_sim(batches: list[int], repeats: int) -> list[dict]:
+    """Full pipeline (BatchEngine ticking SimRig.step per tick) vs kernel only (one
+    SimRig.advance call for the same ticks), from leg1 of OSE; fresh rig per repeat."""
+    loaded = load_mission(ROOT / "missions/ose.yaml")
+    dt = 1.0 / loaded.mission.control_rate
+    out = []
+    for n in batches:
+        ticks = round((10.0 if n <= 1 else 5.0) / dt)
+        full, kern = [], []
+        for _ in range(repeats):
+            rig, engine = _sim_engine(loaded, n)
+            t0 = time.perf_counter()
+            for _ in range(ticks):
+                engine.tick()
+            full.append(time.perf_counter() - t0)
+            still = int(engine.running.sum())
+            rig, engine = _sim_engine(loaded, n)
+            t0 = time.perf_counter()
+            rig.advance(engine.commands, engine.values, ticks)
+            kern.append(time.perf_counter() - t0)
+        f, k = statistics.median(full), statistics.median(kern)
+        out.append({"batch": n, "ticks": ticks, "repeats": repeats,
+                    "vehicle_steps_per_s": round(n * ticks / f),
+                    "kernel_only_vehicle_steps_per_s": round(n * ticks / k),
+                    "realtime_factor": round(ticks * dt / f, 2),
+                    "ms_per_60s_evaluation": round(f / (n * ticks) * (60.0 / dt) * 1e3, 2),
+                    "vehicles_running_at_end": still})
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     sub = p.add_subparsers(dest="what", required=True)
@@ -90,7 +136,20 @@ def main() -> None:
     e.add_argument("--batches", default="1,20,200,2000")
     e.add_argument("--ticks", type=int, default=2000)
     e.add_argument("--repeats", type=int, default=7)
+    sm = sub.add_parser("sim", help="engine + SimRig pipeline vs kernel only, OSE, HAND_TUNED")
+    sm.add_argument("--json", action="store_true")
+    sm.add_argument("--batches", default="1,20,200")
+    sm.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
+    if args.what == "sim":
+        results = bench_sim([int(b) for b in args.batches.split(",")], args.repeats)
+        if args.json:
+            print(json.dumps({"results": results}, indent=2))
+        else:
+            for x in results:
+                print(f"N={x['batch']:4d}  {x['vehicle_steps_per_s']:>10} veh-steps/s (kernel "
+                      f"{x['kernel_only_vehicle_steps_per_s']}), x{x['realtime_factor']} realtime")
+        return
     if args.what == "engine":
         results = bench_engine([int(b) for b in args.batches.split(",")], args.ticks, args.repeats)
         r = {x["batch"]: x["us_per_tick"] for x in results}

@@ -115,8 +115,8 @@ def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
 HAND_TUNED: np.ndarray = gains_from_dict({
     "roll_P": 300.0, "roll_I": 50.0, "roll_D": 40.0,
     "pitch_P": 300.0, "pitch_I": 50.0, "pitch_D": 40.0,
-    "yaw_P": 600.0, "yaw_I": 50.0, "yaw_D": 200.0,
-    "h_P": 600.0, "h_I": 400.0, "h_D": 200.0,
+    "yaw_P": 1500.0, "yaw_I": 50.0, "yaw_D": 200.0,
+    "h_P": 600.0, "h_I": 400.0, "h_D": 350.0,
     "n_P": 0.5, "n_I": 0.1, "n_D": 0.35,
     "e_P": 0.5, "e_I": 0.1, "e_D": 0.35,
 })

@@ -17,7 +17,6 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from esm.errors import EsmError, Problem, did_you_mean
-
 from esm.rigs.sim import layout as L
 from esm.units import (
     ACCELERATION,
@@ -278,9 +277,8 @@ def _problems(exc: ValidationError, source: Any, data: dict[str, Any]) -> list[P
         node: Any = data
         model: Any = SimProfile
         for part in err["loc"]:
-            if isinstance(node, dict) and part in node:
-                node = node[part]
-            elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            in_map = isinstance(node, dict) and part in node
+            if in_map or (isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node)):
                 node = node[part]
             else:
                 break
