@@ -1,0 +1,89 @@
+"""Missions flown through the engine (`run_batch`) on the sim rig, gains loaded by the engine."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from esm.control.gains import HAND_TUNED, random_gains
+from esm.engine.batch import run_batch
+from esm.engine.records import Outcome
+from esm.fitness.appendix_a import DEFAULT_LIMITS, LIMIT_NAMES
+from esm.mission.load import load_mission
+from esm.mission.schema import FitnessLimits
+from esm.rigs.profiles import open_rig
+from esm.rigs.sim import layout as L
+
+ROOT = Path(__file__).parent.parent.parent
+OSE, TSE = ROOT / "missions/ose.yaml", ROOT / "missions/tse.yaml"
+
+
+def _fly(path: Path, gains: np.ndarray, *, stage: str | None = None, seeds=None):  # type: ignore[no-untyped-def]
+    loaded = load_mission(path)
+    rig = open_rig(loaded.mission.rig, path)
+    return run_batch(loaded, rig, len(gains), stage=stage, gains=gains, seeds=seeds)
+
+
+def test_fitness_limits_field_order_matches_the_kernel_order() -> None:
+    names = list(FitnessLimits.model_fields)
+    aliases = {"l_yaw": "l_psi", "l_yawc": "l_psic", "l_w": "l_omega", "l_wc": "l_omegac"}
+    assert [aliases.get(n, n) for n in names] == list(LIMIT_NAMES)
+    assert np.allclose(list(FitnessLimits().model_dump().values()), DEFAULT_LIMITS)
+
+
+def test_configure_stage_sets_tether_attachment_and_limits_mission_wins() -> None:
+    loaded = load_mission(TSE)
+    rig = open_rig(loaded.mission.rig, TSE)
+    assert rig.params[L.P_TETHER_DZ] == pytest.approx(0.05)  # the profile's value
+    rig.connect(2, np.arange(2))
+    limits = np.arange(1.0, 15.0)
+    rig.configure_stage(0.62, 0.08, limits)
+    assert rig.params[L.P_TETHER_DZ] == pytest.approx(0.08)
+    assert np.all(rig.state[L.S_TETHER_L] == 0.62)
+    assert np.array_equal(rig.limits, limits)
+
+
+def test_engine_loads_gains_and_resets_to_a_landed_start_pose() -> None:
+    recs = _fly(OSE, HAND_TUNED[None], seeds=[0])
+    paths = [p for _, p in recs[0].entered]
+    assert paths[:3] == ["preflight", "arm", "flight"]
+    assert recs[0].final_state == "done"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "sim: the fan gust (5 m/s) pushes the vehicle ~5 cm past the OSE corner waypoints and the "
+    "tether attachment reaches 18.2 cm > tether_pull's 18 cm at ~13.5 s (every seed 0-7)"))
+def test_hand_tuned_completes_ose_with_substantial_fitness() -> None:
+    rec = _fly(OSE, HAND_TUNED[None], seeds=[0])[0]
+    assert rec.final_state == "done"
+    assert [a.outcome for a in rec.attempts] == [Outcome.COMPLETED]
+    assert rec.attempts[0].fitness > 60_000
+
+
+def test_hand_tuned_completes_tse_stage2_on_the_long_tether() -> None:
+    rec = _fly(TSE, HAND_TUNED[None], stage="stage2", seeds=[0])[0]
+    assert rec.final_state == "done"
+    assert [a.outcome for a in rec.attempts] == [Outcome.COMPLETED]
+    assert rec.attempts[0].fitness > 60_000
+
+
+def test_random_gains_mostly_terminate_early_for_several_reasons() -> None:
+    gains = random_gains(np.random.default_rng(1), 10)
+    recs = _fly(OSE, gains)
+    last = [r.attempts[-1] for r in recs]
+    terminated = [a for a in last if a.outcome is Outcome.TERMINATED]
+    assert len(terminated) >= 7
+    assert all(a.end_s < 30.0 for a in terminated)
+    assert len({a.reason for a in terminated}) >= 2
+
+
+def test_batch_of_three_equals_single_runs_with_the_same_seeds() -> None:
+    gains = np.stack([HAND_TUNED, *random_gains(np.random.default_rng(2), 2)])
+    batch = _fly(OSE, gains, seeds=[5, 6, 7])
+    for v in range(3):
+        single = _fly(OSE, gains[v:v + 1], seeds=[5 + v])[0]
+        assert single.entered == batch[v].entered
+        assert [(a.outcome, a.reason, a.fitness, a.end_s) for a in single.attempts] == \
+            [(a.outcome, a.reason, a.fitness, a.end_s) for a in batch[v].attempts]
