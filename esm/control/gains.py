@@ -105,7 +105,9 @@ def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
 #: a hand-tuned gain set for the default hexacopter profile (rigs/sim-hexacopter.yaml), found by
 #: linearising the rig (see the derivation below) and checked in tests/sim: it hovers at 20 cm on
 #: the 22 cm tether and flies the OSE waypoints without hitting a termination threshold, scoring
-#: ~122-124k of 150k on OSE (hexacopter; ~120k on the quadrotor profile).
+#: ~122-124k of 150k on OSE in tests/sim/driver.py (no tether_pull check there; through the
+#: mission the fan trips tether_pull on OSE). yaw_P 600->1100, h_D 200->350 so that the mission
+#: yaw_error and vertical_velocity criteria hold on TSE stage 2 (~120k).
 #: Derivation (hexacopter profile, hover near 1520 PWM):
 #:  roll/pitch: 1 PWM of delta_phi -> ~0.27 rad/s^2; P 300 -> w_n ~ 9 rad/s, D 40 -> zeta ~ 0.6.
 #:  yaw: 1 PWM -> ~0.017 rad/s^2; P 600, D 200 (slow on purpose: yaw is not critical).
@@ -115,7 +117,7 @@ def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
 HAND_TUNED: np.ndarray = gains_from_dict({
     "roll_P": 300.0, "roll_I": 50.0, "roll_D": 40.0,
     "pitch_P": 300.0, "pitch_I": 50.0, "pitch_D": 40.0,
-    "yaw_P": 1500.0, "yaw_I": 50.0, "yaw_D": 200.0,
+    "yaw_P": 1100.0, "yaw_I": 50.0, "yaw_D": 200.0,
     "h_P": 600.0, "h_I": 400.0, "h_D": 350.0,
     "n_P": 0.5, "n_I": 0.1, "n_D": 0.35,
     "e_P": 0.5, "e_I": 0.1, "e_D": 0.35,

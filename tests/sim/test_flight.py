@@ -20,9 +20,10 @@ def test_sim_rig_satisfies_the_rig_protocol(hex_profile):
     assert isinstance(rig, Rig)
     assert rig.preflight()  # not connected
     rig.connect(2, np.array([1, 2]))
-    assert rig.preflight()  # no gains
+    assert rig.preflight() == []  # gains come after preflight (engine order) ...
+    with pytest.raises(RuntimeError, match="no gains loaded"):  # ... and are checked on flying
+        rig.step(commands(2, Activity.TRACK), signals(2), 1 / 250)
     rig.load(np.arange(2), np.stack([HAND_TUNED, HAND_TUNED]))
-    assert rig.preflight() == []
     sig = signals(2)
     rig.step(commands(2, Activity.ARM), sig, 1 / 250)
     assert sig[INDEX["armed"]].tolist() == [1.0, 1.0]
