@@ -20,6 +20,7 @@ import numpy as np
 
 from esm.engine.clock import Clock, SimClock
 from esm.engine.machine import VehicleModel, build_machine
+from esm.engine.observer import Observer
 from esm.engine.records import Attempt, Outcome, VehicleRecord
 from esm.mission.guards import Guard, compile_guard
 from esm.mission.load import LoadedMission
@@ -62,7 +63,7 @@ class BatchEngine:
     """Runs one mission stage for a batch of vehicles on a rig."""
 
     def __init__(self, loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
-                 clock: Clock | None = None):
+                 clock: Clock | None = None, observers: Sequence[Observer] = ()):
         self.loaded = loaded
         self.tree: StateTree = loaded.tree(stage)
         mission = loaded.mission
@@ -123,12 +124,17 @@ class BatchEngine:
         self.machine = build_machine(self.tree, self.transitions, self.models, self._on_enter, self._on_exit)
         self.ticks = 0
         self.transitions_fired = 0
+        self.observers = list(observers)
+        self._sampled = [(obs, np.asarray(obs.vehicles, dtype=np.int64)) for obs in self.observers
+                         if len(obs.vehicles)]
 
     # -- lifecycle -------------------------------------------------------------------------------
 
     def start(self) -> None:
         for model in self.models:
             model.trigger("start")
+        for obs in self.observers:
+            obs.on_start(self)
 
     def run(self, max_s: float | None = None) -> list[VehicleRecord]:
         """Step until every vehicle is in a final state or `max_s` (default: the mission's)."""
@@ -145,6 +151,8 @@ class BatchEngine:
             if rec.attempts and rec.attempts[-1].outcome is None:
                 self._close_attempt(v, Outcome.UNFINISHED, "max_duration")
             rec.end_s = self.clock.now_s
+        for obs in self.observers:
+            obs.on_finish(self)
 
     # -- one tick --------------------------------------------------------------------------------
 
@@ -165,6 +173,11 @@ class BatchEngine:
             if flags is not None:
                 flags[ev.vehicle] = True
                 self._raised.append(ev.name)
+        if self._sampled:
+            truth = getattr(self.rig, "truth", None)
+            t_s = np.array([now])
+            for obs, idx in self._sampled:
+                obs.on_samples(self, t_s, v[None, :, idx], None if truth is None else truth[None, :, idx])
         self._evaluate_and_fire(now)
         for name in self._raised:
             self._events[name][:] = False
@@ -249,6 +262,8 @@ class BatchEngine:
         now = self.clock.now_s
         node = self.tree.states[path]
         self.records[vehicle].entered.append((now, path))
+        for obs in self.observers:
+            obs.on_enter(self, vehicle, path, now)
         self.entered_at[vehicle, node.depth] = now
         for action in node.entry:
             self._act(vehicle, action, now)
@@ -313,7 +328,8 @@ class BatchEngine:
 
 def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
               seeds: Sequence[int] | None = None, clock: Clock | None = None,
-              max_s: float | None = None, gains: np.ndarray | None = None) -> list[VehicleRecord]:
+              max_s: float | None = None, gains: np.ndarray | None = None,
+              observers: Sequence[Observer] = ()) -> list[VehicleRecord]:
     """Connect `rig` for `batch` vehicles, run the mission stage to the end, close the rig.
 
     Order: connect -> preflight -> BatchEngine (configure_stage) -> [load(all, gains) ->
@@ -330,7 +346,7 @@ def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None 
             from esm.errors import EsmError
 
             raise EsmError("rig preflight failed: " + "; ".join(problems))
-        engine = BatchEngine(loaded, rig, batch, stage=stage, clock=clock)
+        engine = BatchEngine(loaded, rig, batch, stage=stage, clock=clock, observers=observers)
         if gains is not None:
             vehicles = np.arange(batch)
             rig.load(vehicles, gains)
