@@ -82,49 +82,61 @@ def bench_engine(batches: list[int], ticks: int, repeats: int) -> list[dict]:
     return out
 
 
-def _sim_engine(loaded, n: int):  # type: ignore[no-untyped-def]
-    """A SimRig + BatchEngine on OSE with HAND_TUNED, ticked through preflight and arm to leg1."""
+def _sim_engine(loaded, n: int, mission_path: Path, stage: str | None):  # type: ignore[no-untyped-def]
+    """A SimRig + BatchEngine with HAND_TUNED loaded into every vehicle (seeds 0..n-1)."""
     from esm.control.gains import HAND_TUNED
     from esm.rigs.profiles import open_rig
 
-    rig = open_rig(loaded.mission.rig, ROOT / "missions/ose.yaml")
+    rig = open_rig(loaded.mission.rig, mission_path)
     rig.connect(n, np.arange(n))
-    engine = BatchEngine(loaded, rig, n)
+    engine = BatchEngine(loaded, rig, n, stage=stage)
     rig.load(np.arange(n), np.tile(HAND_TUNED, (n, 1)))
     rig.reset(np.arange(n))
-    engine.start()
-    while not any("leg1" in p for _, p in engine.records[0].entered):
-        engine.tick()
     return rig, engine
 
 
-def bench_sim(batches: list[int], repeats: int) -> list[dict]:
-    """Full pipeline (BatchEngine ticking SimRig.step per tick) vs kernel only (one
-    SimRig.advance call for the same ticks), from leg1 of OSE; fresh rig per repeat."""
-    loaded = load_mission(ROOT / "missions/ose.yaml")
+def bench_sim(batches: list[int], repeats: int, python_path: bool) -> list[dict]:
+    """Whole evaluations of missions/tse.yaml stage2 (long tether, TSE waypoints; HAND_TUNED
+    completes it): preflight, arm, 60 s of legs, land, reset, through the engine with the
+    compiled pipeline. vehicle-steps counts every tick each vehicle was simulated until its
+    final state. Kernel only: one `SimRig.advance` call (constant commands, no engine, no guards)
+    for the same number of ticks. Python path: the per-tick engine (`compiled=False`)."""
+    mission_path = ROOT / "missions/tse.yaml"
+    loaded = load_mission(mission_path)
     dt = 1.0 / loaded.mission.control_rate
+    _sim_engine(loaded, 1, mission_path, "stage2")[1].run()  # compile / load the numba caches
     out = []
     for n in batches:
-        ticks = round((10.0 if n <= 1 else 5.0) / dt)
-        full, kern = [], []
+        full, kern, slow, steps = [], [], [], 0
         for _ in range(repeats):
-            rig, engine = _sim_engine(loaded, n)
+            rig, engine = _sim_engine(loaded, n, mission_path, "stage2")
             t0 = time.perf_counter()
-            for _ in range(ticks):
-                engine.tick()
+            records = engine.run()
             full.append(time.perf_counter() - t0)
-            still = int(engine.running.sum())
-            rig, engine = _sim_engine(loaded, n)
+            steps = sum(round(r.end_s / dt) for r in records)
+            ticks = steps // n
+            rig, engine = _sim_engine(loaded, n, mission_path, "stage2")
+            engine.commands.activity[:] = 3  # TRACK
+            engine.values[INDEX["h_sp"]] = 0.2
             t0 = time.perf_counter()
             rig.advance(engine.commands, engine.values, ticks)
             kern.append(time.perf_counter() - t0)
+            if python_path:
+                rig, engine = _sim_engine(loaded, n, mission_path, "stage2")
+                t0 = time.perf_counter()
+                engine.run(compiled=False)
+                slow.append(time.perf_counter() - t0)
         f, k = statistics.median(full), statistics.median(kern)
-        out.append({"batch": n, "ticks": ticks, "repeats": repeats,
-                    "vehicle_steps_per_s": round(n * ticks / f),
-                    "kernel_only_vehicle_steps_per_s": round(n * ticks / k),
-                    "realtime_factor": round(ticks * dt / f, 2),
-                    "ms_per_60s_evaluation": round(f / (n * ticks) * (60.0 / dt) * 1e3, 2),
-                    "vehicles_running_at_end": still})
+        row = {"batch": n, "repeats": repeats, "vehicle_steps": steps,
+               "vehicle_steps_per_s": round(steps / f),
+               "kernel_only_vehicle_steps_per_s": round(n * ticks / k),
+               "pipeline_vs_kernel": round((steps / f) / (n * ticks / k), 3),
+               "realtime_factor": round(steps * dt / f, 1),
+               "ms_per_60s_evaluation": round(f / steps * (60.0 / dt) * 1e3, 3),
+               "completed": sum(1 for r in records if r.result and r.result.outcome.value == "completed")}
+        if slow:
+            row["python_path_vehicle_steps_per_s"] = round(steps / statistics.median(slow))
+        out.append(row)
     return out
 
 
@@ -136,19 +148,21 @@ def main() -> None:
     e.add_argument("--batches", default="1,20,200,2000")
     e.add_argument("--ticks", type=int, default=2000)
     e.add_argument("--repeats", type=int, default=7)
-    sm = sub.add_parser("sim", help="engine + SimRig pipeline vs kernel only, OSE, HAND_TUNED")
+    sm = sub.add_parser("sim", help="whole evaluations through the compiled pipeline vs kernel only")
     sm.add_argument("--json", action="store_true")
+    sm.add_argument("--python-path", action="store_true", help="also time the per-tick Python engine")
     sm.add_argument("--batches", default="1,20,200")
     sm.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
     if args.what == "sim":
-        results = bench_sim([int(b) for b in args.batches.split(",")], args.repeats)
+        results = bench_sim([int(b) for b in args.batches.split(",")], args.repeats, args.python_path)
         if args.json:
             print(json.dumps({"results": results}, indent=2))
         else:
             for x in results:
-                print(f"N={x['batch']:4d}  {x['vehicle_steps_per_s']:>10} veh-steps/s (kernel "
-                      f"{x['kernel_only_vehicle_steps_per_s']}), x{x['realtime_factor']} realtime")
+                print(f"N={x['batch']:4d}  {x['vehicle_steps_per_s']:>10} veh-steps/s (kernel only "
+                      f"{x['kernel_only_vehicle_steps_per_s']}), x{x['realtime_factor']} realtime, "
+                      f"{x['ms_per_60s_evaluation']} ms per 60 s evaluation")
         return
     if args.what == "engine":
         results = bench_engine([int(b) for b in args.batches.split(",")], args.ticks, args.repeats)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from esm.engine.machine import VehicleModel, build_machine
 from esm.engine.observer import Observer
 from esm.engine.records import Attempt, Outcome, VehicleRecord
 from esm.mission.guards import Guard, compile_guard
+from esm.mission.guardvm import MAX_TERMS, fast_terms
 from esm.mission.load import LoadedMission
 from esm.mission.schema import Action, Record, Setpoint
 from esm.mission.tree import Kind, StateTree, TransitionNode, Trigger
@@ -57,6 +59,7 @@ class _Plan:
     timed: list[tuple[int, list[tuple[int, Guard]]]]  # (owner depth, guards reading t_state)
     events: list[tuple[int, str]]
     held: np.ndarray  # (G_act, N) bool scratch
+    program: tuple[np.ndarray, ...] | None = None  # packed for the compiled path
 
 
 class BatchEngine:
@@ -136,14 +139,100 @@ class BatchEngine:
         for obs in self.observers:
             obs.on_start(self)
 
-    def run(self, max_s: float | None = None) -> list[VehicleRecord]:
-        """Step until every vehicle is in a final state or `max_s` (default: the mission's)."""
+    def run(self, max_s: float | None = None, *, compiled: bool | None = None) -> list[VehicleRecord]:
+        """Step until every vehicle is in a final state or `max_s` (default: the mission's).
+
+        With a rig that offers `run_mission_ticks` (the sim) and the simulated clock, the whole
+        numeric tick runs compiled and Python sees only the ticks where something fires
+        (`compiled=None` chooses it automatically; `False` forces the per-tick Python path)."""
         self.start()
         limit = max_s if max_s is not None else self.max_duration_s
-        while self.running.any() and self.clock.now_s < limit:
-            self.tick()
+        if compiled is None:
+            compiled = hasattr(self.rig, "run_mission_ticks") and isinstance(self.clock, SimClock)
+        if compiled:
+            self._run_compiled(limit)
+        else:
+            while self.running.any() and self.clock.now_s < limit:
+                self.tick()
         self.finish()
         return self.records
+
+    # -- compiled path -------------------------------------------------------------------------------
+
+    CHUNK_TICKS = 2500
+
+    def _run_compiled(self, limit_s: float) -> None:
+        assert isinstance(self.clock, SimClock)
+        rig: Any = self.rig
+        sample_vehicles = np.unique(np.concatenate(
+            [np.asarray(obs.vehicles, np.int64) for obs, _ in self._sampled] or [np.zeros(0, np.int64)]))
+        pos = {int(v): j for j, v in enumerate(sample_vehicles)}
+        views = [(obs, np.array([pos[int(v)] for v in idx], np.int64)) for obs, idx in self._sampled]
+        from esm.signals import N_SIGNALS as _S
+
+        n_truth = getattr(rig, "truth", np.zeros((0, self.n))).shape[0]
+        samples = np.zeros((self.CHUNK_TICKS, _S, len(sample_vehicles)))
+        sample_truth = np.zeros((self.CHUNK_TICKS, n_truth, len(sample_vehicles)))
+        fired = np.full(self.n, -1, np.int64)
+        slew = np.ascontiguousarray(self._slew.ravel())
+        limit_ticks = math.floor(limit_s / self.dt_s + 1e-9)
+        while self.running.any() and self.clock.ticks < limit_ticks:
+            plan = self._plan()
+            program = self._program(plan, rig.event_bits)
+            max_ticks = min(self.CHUNK_TICKS, limit_ticks - self.clock.ticks)
+            tick0 = self.clock.ticks
+            ticks, events = rig.run_mission_ticks(
+                self.commands, self.values, self.target, slew, self.entered_at, self.attempt_start,
+                self.leaf, program, tick0, max_ticks, fired, sample_vehicles, samples, sample_truth)
+            self.clock.ticks += ticks
+            self.ticks += ticks
+            now = self.clock.now_s
+            if views:
+                t_s = (tick0 + 1 + np.arange(ticks)) * self.dt_s
+                for obs, cols in views:
+                    obs.on_samples(self, t_s, samples[:ticks][:, :, cols],
+                                   sample_truth[:ticks][:, :, cols] if n_truth else None)
+            for ev in events:
+                self.records[ev.vehicle].events.append((now, ev.name))
+            for vehicle in np.flatnonzero(fired >= 0).tolist():
+                self._fire(vehicle, int(plan.ids[fired[vehicle]]), now)
+
+    def _program(self, plan: _Plan, event_bits: dict[str, int]) -> tuple[np.ndarray, ...]:
+        """Pack the plan's transitions for the compiled path (cached on the plan)."""
+        if plan.program is not None:
+            return plan.program
+        ops: list[np.ndarray] = []
+        args: list[np.ndarray] = []
+        depth = np.zeros(len(plan.ids), np.int64)
+        event_mask = np.zeros(len(plan.ids), np.int64)
+        for local, g in enumerate(plan.ids.tolist()):
+            tr, guard = self.transitions[g], self._guards[g]
+            depth[local] = self._owner_depth[g]
+            if tr.trigger is Trigger.ON:
+                bit = event_bits.get(tr.event or "", 0)
+                event_mask[local] = bit
+                ops.append(np.array([0], np.int32))  # CONST 0: never holds unless the bit is raised
+                args.append(np.array([0.0]))
+            else:
+                ops.append(np.asarray(guard.ops, np.int32))
+                args.append(np.asarray(guard.args, np.float64))
+        starts = np.zeros(len(ops) + 1, np.int64)
+        starts[1:] = np.cumsum([len(o) for o in ops])
+        order = np.full((len(self.leaves), max(len(plan.ids), 1)), -1, np.int64)
+        for leaf in range(len(self.leaves)):
+            ranked = sorted((int(plan.rank[leaf, j]), j) for j in range(len(plan.ids)) if plan.applies[leaf, j])
+            for r, (_, j) in enumerate(ranked):
+                order[leaf, r] = j
+        fast = np.zeros((len(ops), MAX_TERMS, 4))
+        fast_n = np.zeros(len(ops), np.int64)
+        for local, (o, a) in enumerate(zip(ops, args, strict=True)):
+            terms = fast_terms(o, a) if event_mask[local] == 0 else None
+            if terms is not None:
+                fast[local, : len(terms)] = terms
+                fast_n[local] = len(terms)
+        plan.program = (order, np.concatenate(ops) if ops else np.zeros(0, np.int32),
+                        np.concatenate(args) if args else np.zeros(0), starts, depth, event_mask, fast, fast_n)
+        return plan.program
 
     def finish(self) -> None:
         for v in np.flatnonzero(self.running):

@@ -603,89 +603,13 @@ def pack_programs(guards: Sequence[Guard]) -> tuple[np.ndarray, np.ndarray, np.n
     return ops, np.concatenate([g.args for g in guards]).astype(np.float64), starts
 
 
-_KERNEL: list[Callable[..., np.ndarray]] = []
-
-
 def evaluate_programs_numba(ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
                             values: np.ndarray) -> np.ndarray:  # fmt: skip
-    """Evaluate P packed programs (see `pack_programs`) for every vehicle in one numba kernel:
-    values (S, N) float64 -> (P, N) bool. Scalar stack machine per vehicle; same IEEE/nan
-    semantics as `evaluate_program` (transcendentals may differ in the last ulp). numba is
-    imported (and the kernel compiled) on first use."""
-    if not _KERNEL:
-        _KERNEL.append(_build_kernel())
+    """Evaluate P packed programs (see `pack_programs`) for every vehicle in one numba kernel
+    (`esm.mission.guardvm`): values (S, N) float64 -> (P, N) bool. Scalar stack machine per
+    vehicle; same IEEE/nan semantics as `evaluate_program` (transcendentals may differ in the last
+    ulp). numba is imported on first use."""
+    from esm.mission.guardvm import holds_all
+
     c = np.ascontiguousarray
-    return _KERNEL[0](c(ops, np.int32), c(args, np.float64), c(starts, np.int64),
-                      c(values, np.float64))  # fmt: skip
-
-
-def _build_kernel() -> Callable[..., np.ndarray]:
-    import math
-
-    import numba
-
-    C, S, NEG, ABS, NOT, WRAP, SQRT = (int(o) for o in (Op.CONST, Op.SIGNAL, Op.NEG, Op.ABS,
-                                                         Op.NOT, Op.WRAP, Op.SQRT))  # fmt: skip
-    ADD, SUB, MUL, DIV, MIN, MAX, HYP = (int(o) for o in range(Op.ADD, Op.HYPOT + 1))
-    LT, LE, GT, GE, EQ, NE, AND = (int(o) for o in range(Op.LT, Op.AND + 1))
-
-    @numba.njit(cache=False, nogil=True)
-    def kernel(ops, args, starts, values):  # type: ignore[no-untyped-def]
-        p_count, n_count = len(starts) - 1, values.shape[1]
-        out = np.zeros((p_count, n_count), np.bool_)
-        stack = np.empty(max(len(ops), 1), np.float64)
-        for p in range(p_count):
-            for n in range(n_count):
-                top = 0
-                for k in range(starts[p], starts[p + 1]):
-                    op = ops[k]
-                    if op in (C, S):
-                        stack[top] = args[k] if op == C else values[int(args[k]), n]
-                        top += 1
-                        continue
-                    x = stack[top - 1]
-                    if op in (NEG, ABS, NOT, WRAP, SQRT):
-                        if op == NEG:
-                            r = -x
-                        elif op == ABS:
-                            r = abs(x)
-                        elif op == NOT:
-                            r = 1.0 if x == 0 else 0.0
-                        elif op == WRAP:
-                            r = math.atan2(math.sin(x), math.cos(x))
-                        else:
-                            r = math.sqrt(x) if x >= 0 else (x if x != x else np.nan)
-                        stack[top - 1] = r
-                        continue
-                    a, b = stack[top - 2], x
-                    top -= 1
-                    if op == ADD:
-                        r = a + b
-                    elif op == SUB:
-                        r = a - b
-                    elif op == MUL:
-                        r = a * b
-                    elif op == DIV:
-                        r = a / b if b != 0 else (np.nan if a == 0 or a != a else
-                                                  math.copysign(np.inf, a) * math.copysign(1.0, b))
-                    elif op == MIN:
-                        r = a if (a < b or a != a) else b
-                    elif op == MAX:
-                        r = a if (a > b or a != a) else b
-                    elif op == HYP:
-                        r = math.hypot(a, b)
-                    else:
-                        if op == AND:
-                            c = a != 0 and b != 0
-                        elif op == AND + 1:
-                            c = a != 0 or b != 0
-                        else:
-                            c = ((op == LT and a < b) or (op == LE and a <= b)
-                                 or (op == GT and a > b) or (op == GE and a >= b)
-                                 or (op == EQ and a == b) or (op == NE and a != b))
-                        r = 1.0 if c else 0.0
-                    stack[top - 1] = r
-                out[p, n] = stack[0] != 0
-        return out
-
-    return kernel  # type: ignore[no-any-return]
+    return holds_all(c(ops, np.int32), c(args, np.float64), c(starts, np.int64), c(values, np.float64))

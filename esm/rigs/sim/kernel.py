@@ -478,14 +478,8 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
 
 
 @_jit
-def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
-                   truth: np.ndarray) -> None:
-    qw, qx, qy, qz = s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ]
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+def _write_signals(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray) -> None:
+    """The rig rows of `signals` (column i) from vehicle state `s`."""
     vals = (
         s[L.S_N_EST], s[L.S_E_EST], s[L.S_HF], s[L.S_ROLL], s[L.S_PITCH], s[L.S_YAW],
         s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST], s[L.S_P], s[L.S_Q], s[L.S_R],
@@ -494,6 +488,17 @@ def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
     )
     for k in range(22):
         signals[rows[k], i] = vals[k]
+
+
+@_jit
+def _write_truth(s: np.ndarray, i: int, truth: np.ndarray) -> None:
+    """Ground truth (column i) for logging: position, velocity, attitude, rates, tension, wind."""
+    qw, qx, qy, qz = s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ]
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
     truth[L.T_N, i] = s[L.S_PN]
     truth[L.T_E, i] = s[L.S_PE]
     truth[L.T_H, i] = -s[L.S_PD]
@@ -510,6 +515,15 @@ def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
     truth[L.T_WIND_N, i] = s[L.S_WIND_N]
     truth[L.T_WIND_E, i] = s[L.S_WIND_E]
     truth[L.T_THRUST, i] = s[L.S_THRUST]
+
+
+
+
+@_jit
+def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
+                   truth: np.ndarray) -> None:
+    _write_signals(s, i, rows, signals)
+    _write_truth(s, i, truth)
 
 
 @_jit

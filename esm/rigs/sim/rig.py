@@ -24,7 +24,7 @@ import numpy as np
 
 from esm.fitness.appendix_a import DEFAULT_LIMITS, N_LIMITS
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent
-from esm.rigs.sim import kernel
+from esm.rigs.sim import kernel, pipeline
 from esm.rigs.sim import layout as L
 from esm.rigs.sim.profile import SimProfile, profile_from_source
 from esm.signals import INDEX, N_SIGNALS, RIG_SIGNALS
@@ -159,6 +159,27 @@ class SimRig:
 
     def close(self) -> None:
         self.batch = 0
+
+    # ------------------------------------------------------------------ compiled mission path
+    event_bits = L.EVENT_BITS
+
+    def run_mission_ticks(self, commands: Commands, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
+                          entered_at: np.ndarray, attempt_start: np.ndarray, leaf: np.ndarray,
+                          program: tuple[np.ndarray, ...], tick0: int, max_ticks: int, fired: np.ndarray,
+                          sample_vehicles: np.ndarray, samples: np.ndarray,
+                          sample_truth: np.ndarray) -> tuple[int, list[RigEvent]]:
+        """Advance physics and the engine's numeric tick together until a transition holds or an
+        event is raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
+        if not self._all_loaded:
+            self._check_gains(commands)
+        order, ops, args, starts, depth, event_mask, fast, fast_n = program
+        ticks = pipeline.run_ticks(
+            self.state, self.rng, self.gains, self.params, self.motors, self.limits, self.rows, self.truth,
+            np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
+            np.asarray(commands.running, dtype=np.bool_), values, target, slew, entered_at, attempt_start,
+            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, int(tick0), int(max_ticks), self.dt_s,
+            fired, self.events, sample_vehicles, samples, sample_truth)
+        return int(ticks), self._decode_events()
 
     # ------------------------------------------------------------------ extras
     def set_tether_length(self, vehicles: np.ndarray, length_m: float) -> None:

@@ -1,0 +1,129 @@
+"""The compiled mission pipeline: sim physics + sensing + PID + fitness + the engine's numeric
+tick (times, setpoint slew, errors) + the mission's guards, for a whole batch, in one numba call
+over many ticks. It returns to Python only when some vehicle's transition holds or the rig raised
+an event (about ten times per flight), so `transitions` handles only the rare events.
+
+Semantics are the engine's (`esm.engine.batch`): each tick every running vehicle is stepped, its
+engine rows written, then its applicable transitions are tried in precedence order (outermost
+state first); the first that holds is reported. Event transitions hold when their event bit was
+raised in that tick. The call stops after the first tick in which any vehicle fired or raised an
+event, so all vehicles stay in lockstep on one clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from esm.mission.guardvm import holds, holds_fast
+from esm.rigs.sim import layout as L
+from esm.rigs.sim.kernel import _tick, _write_signals, _write_truth
+from esm.signals import INDEX
+
+_N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
+_NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
+_ERR_N, _ERR_YAW, _ERR_POS = INDEX["err_n"], INDEX["err_yaw"], INDEX["err_pos"]
+_T_STATE, _T_ATTEMPT, _T_MISSION = INDEX["t_state"], INDEX["t_attempt"], INDEX["t_mission"]
+_TWO_PI = 2.0 * math.pi
+_EPS_S = 1e-9  # as the Python engine: `after: 10 s` fires on the tick where 10 s have passed
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap(x: float) -> float:
+    return x - _TWO_PI * math.floor(x / _TWO_PI + 0.5)
+
+
+@numba.njit(cache=True, nogil=True)
+def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
+              motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, truth: np.ndarray,
+              activity: np.ndarray, scoring: np.ndarray, running: np.ndarray, values: np.ndarray,
+              target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
+              leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
+              starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
+              fast_n: np.ndarray, tick0: int,
+              max_ticks: int, dt: float, fired: np.ndarray, raised: np.ndarray,
+              sample_vehicles: np.ndarray, samples: np.ndarray, sample_truth: np.ndarray) -> int:
+    """Advance up to `max_ticks`; return the ticks done.
+
+    state: (N_STATE, N); values: (N_SIGNALS, N) engine signal rows (read and written);
+    target: (4, N) waypoint target; slew: (4,) max setpoint step per tick; entered_at: (N, D) [s];
+    leaf: (N,) current leaf index; order: (n_leaves, P) local program ids in precedence order,
+    -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
+    event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, 4) and
+    fast_n: (P,) the programs that are plain disjunctions of comparisons (`guardvm.fast_terms`;
+    fast_n = 0: use the stack machine). Out: fired (N,) local id or -1,
+    raised (N,) event bits of the last tick. samples: (max_ticks, N_SIGNALS, K) and
+    sample_truth: (max_ticks, N_TRUTH, K) for `sample_vehicles` (K,) (K may be 0)."""
+    n = state.shape[1]
+    bufs = np.ascontiguousarray(state.T)
+    wcmd = np.zeros(L.MAX_MOTORS)
+    stack = np.empty(max(len(ops), 1))
+    alpha = 1.0 - math.exp(-params[L.P_DT] / params[L.P_NSUB] / params[L.P_TAU_MOT])
+    a_t = math.exp(-params[L.P_DT] / params[L.P_TURB_TAU])
+    b_t = math.sqrt(1.0 - a_t * a_t)
+    for i in range(n):
+        fired[i] = -1
+        raised[i] = 0
+    done = 0
+    for k in range(max_ticks):
+        t = (tick0 + k + 1) * dt
+        stop = False
+        for i in range(n):
+            if not running[i]:
+                continue
+            buf = bufs[i]
+            ev = _tick(buf, rng, i, gains[i], params, motors, limits, activity[i], values[_NSP, i],
+                       values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], scoring[i], wcmd,
+                       alpha, a_t, b_t)
+            _write_signals(buf, i, rows, values)
+            values[_T_MISSION, i] = t
+            values[_T_ATTEMPT, i] = t - attempt_start[i]
+            for r in range(4):  # rate-limited setpoint towards the target
+                step = target[r, i] - values[_NSP + r, i]
+                if r == 3:
+                    step = _wrap(step)
+                step = min(max(step, -slew[r]), slew[r])
+                values[_NSP + r, i] += step
+            values[_YSP, i] = _wrap(values[_YSP, i])
+            for r in range(3):
+                values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
+            values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
+            values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+            lf = leaf[i]
+            hit = -1
+            for r in range(order.shape[1]):
+                p = order[lf, r]
+                if p < 0:
+                    break
+                if event_mask[p] != 0:
+                    ok = (ev & event_mask[p]) != 0
+                else:
+                    values[_T_STATE, i] = t + _EPS_S - entered_at[i, depth[p]]
+                    if fast_n[p] > 0:
+                        ok = holds_fast(fast[p], fast_n[p], values, i)
+                    else:
+                        ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
+                if ok:
+                    hit = p
+                    break
+            if hit >= 0 or ev != 0:
+                fired[i] = hit
+                raised[i] = ev
+                stop = True
+        for j in range(len(sample_vehicles)):
+            v = sample_vehicles[j]
+            _write_truth(bufs[v], v, truth)
+            for s in range(values.shape[0]):
+                samples[k, s, j] = values[s, v]
+            for s in range(truth.shape[0]):
+                sample_truth[k, s, j] = truth[s, v]
+        done = k + 1
+        if stop:
+            break
+    for i in range(n):
+        for s in range(bufs.shape[1]):
+            state[s, i] = bufs[i, s]
+        _write_truth(bufs[i], i, truth)
+    return done

@@ -1,0 +1,68 @@
+"""The compiled mission pipeline gives exactly the per-tick Python engine's histories."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from esm.control.gains import HAND_TUNED, random_gains
+from esm.engine.batch import BatchEngine
+from esm.mission.guards import compile_guard
+from esm.mission.guardvm import MAX_TERMS, fast_terms, holds_fast
+from esm.mission.load import load_mission
+from esm.rigs.profiles import open_rig
+from esm.signals import INDEX, N_SIGNALS
+
+ROOT = Path(__file__).parent.parent.parent
+
+
+def _engine(mission: str, stage: str | None, gains: np.ndarray, seeds: np.ndarray):
+    path = ROOT / mission
+    loaded = load_mission(path)
+    rig = open_rig(loaded.mission.rig, path)
+    rig.connect(len(gains), seeds)
+    engine = BatchEngine(loaded, rig, len(gains), stage=stage)
+    rig.load(np.arange(len(gains)), gains)
+    rig.reset(np.arange(len(gains)))
+    return engine
+
+
+@pytest.mark.parametrize(("mission", "stage"), [("missions/ose.yaml", None), ("missions/tse.yaml", "stage2")])
+def test_compiled_pipeline_matches_the_python_engine(mission: str, stage: str | None) -> None:
+    gains = np.vstack([HAND_TUNED, random_gains(np.random.default_rng(3), 2)])
+    seeds = np.array([11, 12, 13])
+    slow = _engine(mission, stage, gains, seeds).run(compiled=False)
+    fast = _engine(mission, stage, gains, seeds).run(compiled=True)
+    for a, b in zip(slow, fast, strict=True):
+        assert a.entered == b.entered
+        assert a.events == b.events
+        assert [(x.outcome, x.reason, x.fitness, x.end_s) for x in a.attempts] == [
+            (x.outcome, x.reason, x.fitness, x.end_s) for x in b.attempts]
+
+
+_SIMPLE = st.tuples(st.sampled_from(["h", "roll", "vn", "current", "t_state"]), st.booleans(),
+                    st.sampled_from([">", ">=", "<", "<="]), st.floats(-5, 5, allow_nan=False))
+_UNITS = {"h": "m", "roll": "rad", "vn": "m/s", "current": "A", "t_state": "s"}
+
+
+@settings(max_examples=150, deadline=None)
+@given(terms=st.lists(_SIMPLE, min_size=1, max_size=MAX_TERMS),
+       values=st.lists(st.floats(-6, 6, allow_nan=False), min_size=5, max_size=5))
+def test_fast_disjunctions_agree_with_the_guard(terms, values) -> None:
+    text = " or ".join(f"{'abs(' if a else ''}{s}{')' if a else ''} {op} {c!r} {_UNITS[s]}"
+                       for s, a, op, c in terms)
+    guard = compile_guard(text)
+    found = fast_terms(guard.ops, guard.args)
+    table = np.zeros((N_SIGNALS, 1))
+    for name, value in zip(_UNITS, values, strict=True):
+        table[INDEX[name], 0] = value
+    expected = bool(guard.evaluate(table)[0])
+    if found is None:  # folded to a constant or another shape: the stack machine handles it
+        return
+    padded = np.zeros((MAX_TERMS, 4))
+    padded[: len(found)] = found
+    assert holds_fast(padded, len(found), table, 0) == expected
