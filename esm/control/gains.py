@@ -102,24 +102,37 @@ def random_gains(rng: np.random.Generator, m: int) -> np.ndarray:
     return u * UPPER_BOUNDS
 
 
-#: a hand-tuned gain set for the default hexacopter profile (rigs/sim-hexacopter.yaml), found by
-#: linearising the rig (see the derivation below) and checked in tests/sim: it hovers at 20 cm on
-#: the 22 cm tether and flies the OSE waypoints without hitting a termination threshold, scoring
-#: ~122-124k of 150k on OSE in tests/sim/driver.py (no tether_pull check there; through the
-#: mission the fan trips tether_pull on OSE). yaw_P 600->1100, h_D 200->350 so that the mission
-#: yaw_error and vertical_velocity criteria hold on TSE stage 2 (~120k).
+#: a gain set derived by linearising the default hexacopter profile (rigs/sim-hexacopter.yaml):
+#: it hovers at 20 cm and flies the waypoints in tests/sim/driver.py (~122-124k of 150k there),
+#: but through missions/ose.yaml the fan's gusts push it onto the short tether (tether_pull).
 #: Derivation (hexacopter profile, hover near 1520 PWM):
 #:  roll/pitch: 1 PWM of delta_phi -> ~0.27 rad/s^2; P 300 -> w_n ~ 9 rad/s, D 40 -> zeta ~ 0.6.
-#:  yaw: 1 PWM -> ~0.017 rad/s^2; P 600, D 200 (slow on purpose: yaw is not critical).
-#:  h: 1 PWM -> ~0.034 m/s^2; P 600 -> w_n ~ 4.5 rad/s, D 200 -> zeta ~ 0.75; I 400 takes up the
-#:     ~70 PWM between the collective trim and hover within about a second.
+#:  yaw: 1 PWM -> ~0.017 rad/s^2; P 1100, D 200 (yaw_error must hold during 30 deg/s slews).
+#:  h: 1 PWM -> ~0.034 m/s^2; P 600 -> w_n ~ 4.5 rad/s, D 350 -> well damped climbs (vv < 25 cm/s);
+#:     I 400 takes up the ~70 PWM between the collective trim and hover within about a second.
 #:  n/e: tilt -> g*tilt; P 0.5 rad/m -> w_n ~ 2.2 rad/s, D 0.35 rad*s/m -> zeta ~ 0.75.
-HAND_TUNED: np.ndarray = gains_from_dict({
+LINEARISED: np.ndarray = gains_from_dict({
     "roll_P": 300.0, "roll_I": 50.0, "roll_D": 40.0,
     "pitch_P": 300.0, "pitch_I": 50.0, "pitch_D": 40.0,
     "yaw_P": 1100.0, "yaw_I": 50.0, "yaw_D": 200.0,
     "h_P": 600.0, "h_I": 400.0, "h_D": 350.0,
     "n_P": 0.5, "n_I": 0.1, "n_D": 0.35,
     "e_P": 0.5, "e_I": 0.1, "e_D": 0.35,
+})
+LINEARISED.setflags(write=False)
+
+#: the documented hand-tuned set: LINEARISED refined on the simulated testbed through the real
+#: mission by `python tools/tune_hand_gains.py --rounds 12 --batch 96 --rng 0 --seeds 0,1,2,3`
+#: (local log-normal random search inside the initialisation bounds; 12 x 96 candidates x 4
+#: seeds on missions/ose.yaml). It completes OSE on the short tether (about 125k of 150k) and
+#: flies the TSE waypoints on the long tether; see README "Simulated testbed" for the figures.
+#: The position loop is stiffer than LINEARISED (n_P 1.07 rad/m), the pitch loop softer.
+HAND_TUNED: np.ndarray = gains_from_dict({
+    "roll_P": 506.1446, "roll_I": 34.8804, "roll_D": 47.2523,
+    "pitch_P": 554.1908, "pitch_I": 11.1281, "pitch_D": 36.8043,
+    "yaw_P": 1089.9509, "yaw_I": 22.7822, "yaw_D": 212.7929,
+    "h_P": 369.2874, "h_I": 220.5375, "h_D": 204.9829,
+    "n_P": 1.0683, "n_I": 0.254, "n_D": 0.3161,
+    "e_P": 0.8087, "e_I": 0.0221, "e_D": 0.3629,
 })
 HAND_TUNED.setflags(write=False)

@@ -109,6 +109,8 @@ class BatchEngine:
         self._depth_max = max(s.depth for s in self.tree.states.values()) + 1
         self._plans: dict[tuple[int, ...], _Plan] = {}
         self._current: _Plan | None = None
+        self._vt = np.zeros(batch, np.int64)  # per-vehicle ticks (compiled path)
+        self._async = False
 
         n = batch
         self.values = np.zeros((N_SIGNALS, n))
@@ -162,40 +164,48 @@ class BatchEngine:
     CHUNK_TICKS = 2500
 
     def _run_compiled(self, limit_s: float) -> None:
+        """Advance through the rig's compiled pipeline. Without sampling observers each vehicle
+        runs on its own until its next transition or event (vehicles are independent between
+        events, so the records equal lockstep's); with them, lockstep chunks feed the samples."""
         assert isinstance(self.clock, SimClock)
         rig: Any = self.rig
         sample_vehicles = np.unique(np.concatenate(
             [np.asarray(obs.vehicles, np.int64) for obs, _ in self._sampled] or [np.zeros(0, np.int64)]))
         pos = {int(v): j for j, v in enumerate(sample_vehicles)}
         views = [(obs, np.array([pos[int(v)] for v in idx], np.int64)) for obs, idx in self._sampled]
-        from esm.signals import N_SIGNALS as _S
-
+        lockstep = bool(views)
         n_truth = getattr(rig, "truth", np.zeros((0, self.n))).shape[0]
-        samples = np.zeros((self.CHUNK_TICKS, _S, len(sample_vehicles)))
-        sample_truth = np.zeros((self.CHUNK_TICKS, n_truth, len(sample_vehicles)))
+        chunk = self.CHUNK_TICKS if lockstep else 1
+        samples = np.zeros((chunk, N_SIGNALS, len(sample_vehicles)))
+        sample_truth = np.zeros((chunk, n_truth, len(sample_vehicles)))
         fired = np.full(self.n, -1, np.int64)
         slew = np.ascontiguousarray(self._slew.ravel())
         limit_ticks = math.floor(limit_s / self.dt_s + 1e-9)
-        while self.running.any() and self.clock.ticks < limit_ticks:
+        self._vt[:] = self.clock.ticks
+        self._async = not lockstep
+        while self.running.any() and self._vt[self.running].min() < limit_ticks:
             plan = self._plan()
             program = self._program(plan, rig.event_bits)
-            max_ticks = min(self.CHUNK_TICKS, limit_ticks - self.clock.ticks)
             tick0 = self.clock.ticks
             ticks, events = rig.run_mission_ticks(
                 self.commands, self.values, self.target, slew, self.entered_at, self.attempt_start,
-                self.leaf, program, tick0, max_ticks, fired, sample_vehicles, samples, sample_truth)
-            self.clock.ticks += ticks
-            self.ticks += ticks
-            now = self.clock.now_s
+                self.leaf, program, self._vt, limit_ticks, lockstep, fired, sample_vehicles, samples,
+                sample_truth)
+            self.clock.ticks = int(self._vt.max())
+            self.ticks = self.clock.ticks
             if views:
                 t_s = (tick0 + 1 + np.arange(ticks)) * self.dt_s
                 for obs, cols in views:
                     obs.on_samples(self, t_s, samples[:ticks][:, :, cols],
                                    sample_truth[:ticks][:, :, cols] if n_truth else None)
             for ev in events:
-                self.records[ev.vehicle].events.append((now, ev.name))
+                self.records[ev.vehicle].events.append((self._now(ev.vehicle), ev.name))
             for vehicle in np.flatnonzero(fired >= 0).tolist():
-                self._fire(vehicle, int(plan.ids[fired[vehicle]]), now)
+                self._fire(vehicle, int(plan.ids[fired[vehicle]]), self._now(vehicle))
+
+    def _now(self, vehicle: int) -> float:
+        """Engine time of `vehicle` [s]: the batch clock, or its own in the independent mode."""
+        return float(self._vt[vehicle]) * self.dt_s if self._async else self.clock.now_s
 
     def _program(self, plan: _Plan, event_bits: dict[str, int]) -> tuple[np.ndarray, ...]:
         """Pack the plan's transitions for the compiled path (cached on the plan)."""
@@ -239,7 +249,7 @@ class BatchEngine:
             rec = self.records[v]
             if rec.attempts and rec.attempts[-1].outcome is None:
                 self._close_attempt(v, Outcome.UNFINISHED, "max_duration")
-            rec.end_s = self.clock.now_s
+            rec.end_s = self._now(v)
         for obs in self.observers:
             obs.on_finish(self)
 
@@ -348,7 +358,7 @@ class BatchEngine:
     # -- callbacks from transitions -----------------------------------------------------------------
 
     def _on_enter(self, vehicle: int, path: str) -> None:
-        now = self.clock.now_s
+        now = self._now(vehicle)
         node = self.tree.states[path]
         self.records[vehicle].entered.append((now, path))
         for obs in self.observers:
@@ -368,7 +378,7 @@ class BatchEngine:
 
     def _on_exit(self, vehicle: int, path: str) -> None:
         for action in self.tree.states[path].exit:
-            self._act(vehicle, action, self.clock.now_s)
+            self._act(vehicle, action, self._now(vehicle))
 
     def _act(self, vehicle: int, action: Action, now: float) -> None:
         v = self.values
@@ -400,7 +410,7 @@ class BatchEngine:
             v[_I["retries"], vehicle] = 0
 
     def _close_attempt(self, vehicle: int, outcome: Outcome, reason: str | None) -> None:
-        now = self.clock.now_s
+        now = self._now(vehicle)
         attempts = self.records[vehicle].attempts
         if not attempts or attempts[-1].outcome is not None:
             attempts.append(Attempt(start_s=now, scored=False))

@@ -20,12 +20,32 @@ from esm.signals import INDEX, N_SIGNALS
 ROOT = Path(__file__).parent.parent.parent
 
 
-def _engine(mission: str, stage: str | None, gains: np.ndarray, seeds: np.ndarray):
+class Collect:
+    """Observer that keeps the samples of vehicle 1 (asking for samples forces lockstep)."""
+
+    vehicles = np.array([1])
+
+    def __init__(self) -> None:
+        self.t_s: list[np.ndarray] = []
+        self.h: list[np.ndarray] = []
+
+    def on_start(self, engine) -> None: ...
+
+    def on_samples(self, engine, t_s, values, truth) -> None:
+        self.t_s.append(t_s.copy())
+        self.h.append(values[:, INDEX["h"], 0].copy())
+
+    def on_enter(self, engine, vehicle, path, t_s) -> None: ...
+
+    def on_finish(self, engine) -> None: ...
+
+
+def _engine(mission: str, stage: str | None, gains: np.ndarray, seeds: np.ndarray, observers=()):
     path = ROOT / mission
     loaded = load_mission(path)
     rig = open_rig(loaded.mission.rig, path)
     rig.connect(len(gains), seeds)
-    engine = BatchEngine(loaded, rig, len(gains), stage=stage)
+    engine = BatchEngine(loaded, rig, len(gains), stage=stage, observers=observers)
     rig.load(np.arange(len(gains)), gains)
     rig.reset(np.arange(len(gains)))
     return engine
@@ -35,13 +55,19 @@ def _engine(mission: str, stage: str | None, gains: np.ndarray, seeds: np.ndarra
 def test_compiled_pipeline_matches_the_python_engine(mission: str, stage: str | None) -> None:
     gains = np.vstack([HAND_TUNED, random_gains(np.random.default_rng(3), 2)])
     seeds = np.array([11, 12, 13])
-    slow = _engine(mission, stage, gains, seeds).run(compiled=False)
-    fast = _engine(mission, stage, gains, seeds).run(compiled=True)
-    for a, b in zip(slow, fast, strict=True):
-        assert a.entered == b.entered
-        assert a.events == b.events
-        assert [(x.outcome, x.reason, x.fitness, x.end_s) for x in a.attempts] == [
-            (x.outcome, x.reason, x.fitness, x.end_s) for x in b.attempts]
+    slow_obs, lock_obs = Collect(), Collect()
+    slow = _engine(mission, stage, gains, seeds, [slow_obs]).run(compiled=False)
+    independent = _engine(mission, stage, gains, seeds).run(compiled=True)
+    lockstep = _engine(mission, stage, gains, seeds, [lock_obs]).run(compiled=True)
+    for fast in (independent, lockstep):
+        for a, b in zip(slow, fast, strict=True):
+            assert a.entered == b.entered
+            assert a.events == b.events
+            assert a.end_s == b.end_s
+            assert [(x.outcome, x.reason, x.fitness, x.end_s) for x in a.attempts] == [
+                (x.outcome, x.reason, x.fitness, x.end_s) for x in b.attempts]
+    assert np.array_equal(np.concatenate(slow_obs.t_s), np.concatenate(lock_obs.t_s))
+    assert np.array_equal(np.concatenate(slow_obs.h), np.concatenate(lock_obs.h))
 
 
 _SIMPLE = st.tuples(st.sampled_from(["h", "roll", "vn", "current", "t_state"]), st.booleans(),

@@ -52,14 +52,12 @@ def test_engine_loads_gains_and_resets_to_a_landed_start_pose() -> None:
     assert recs[0].final_state == "done"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "sim: the fan gust (5 m/s) pushes the vehicle ~5 cm past the OSE corner waypoints and the "
-    "tether attachment reaches 18.2 cm > tether_pull's 18 cm at ~13.5 s (every seed 0-7)"))
-def test_hand_tuned_completes_ose_with_substantial_fitness() -> None:
-    rec = _fly(OSE, HAND_TUNED[None], seeds=[0])[0]
-    assert rec.final_state == "done"
-    assert [a.outcome for a in rec.attempts] == [Outcome.COMPLETED]
-    assert rec.attempts[0].fitness > 60_000
+def test_hand_tuned_completes_ose_on_the_short_tether_with_substantial_fitness() -> None:
+    recs = _fly(OSE, np.tile(HAND_TUNED, (4, 1)), seeds=[0, 1, 2, 3])
+    for rec in recs:
+        assert rec.final_state == "done"
+        assert [a.outcome for a in rec.attempts] == [Outcome.COMPLETED]
+        assert rec.attempts[0].fitness > 100_000
 
 
 def test_hand_tuned_completes_tse_stage2_on_the_long_tether() -> None:

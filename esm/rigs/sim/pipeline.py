@@ -35,6 +35,51 @@ def _wrap(x: float) -> float:
     return x - _TWO_PI * math.floor(x / _TWO_PI + 0.5)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _vehicle_tick(buf: np.ndarray, i: int, t: float, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
+                  motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, activity: np.ndarray,
+                  scoring: np.ndarray, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
+                  entered_at: np.ndarray, attempt_start: np.ndarray, leaf: np.ndarray, order: np.ndarray,
+                  ops: np.ndarray, args: np.ndarray, starts: np.ndarray, depth: np.ndarray,
+                  event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray, wcmd: np.ndarray,
+                  stack: np.ndarray, alpha: float, a_t: float, b_t: float) -> tuple[int, int]:
+    """One tick of vehicle i at engine time t: physics, engine rows, guards in precedence order.
+    Returns (local id of the transition that holds or -1, event bits)."""
+    ev = _tick(buf, rng, i, gains[i], params, motors, limits, activity[i], values[_NSP, i],
+               values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], scoring[i], wcmd,
+               alpha, a_t, b_t)
+    _write_signals(buf, i, rows, values)
+    values[_T_MISSION, i] = t
+    values[_T_ATTEMPT, i] = t - attempt_start[i]
+    for r in range(4):  # rate-limited setpoint towards the target
+        step = target[r, i] - values[_NSP + r, i]
+        if r == 3:
+            step = _wrap(step)
+        step = min(max(step, -slew[r]), slew[r])
+        values[_NSP + r, i] += step
+    values[_YSP, i] = _wrap(values[_YSP, i])
+    for r in range(3):
+        values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
+    values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
+    values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+    lf = leaf[i]
+    for r in range(order.shape[1]):
+        p = order[lf, r]
+        if p < 0:
+            break
+        if event_mask[p] != 0:
+            ok = (ev & event_mask[p]) != 0
+        else:
+            values[_T_STATE, i] = t + _EPS_S - entered_at[i, depth[p]]
+            if fast_n[p] > 0:
+                ok = holds_fast(fast[p], fast_n[p], values, i)
+            else:
+                ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
+        if ok:
+            return p, ev
+    return -1, ev
+
+
 @numba.njit(cache=True, nogil=True)
 def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
               motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, truth: np.ndarray,
@@ -42,10 +87,10 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
               target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
               leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
               starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
-              fast_n: np.ndarray, tick0: int,
-              max_ticks: int, dt: float, fired: np.ndarray, raised: np.ndarray,
-              sample_vehicles: np.ndarray, samples: np.ndarray, sample_truth: np.ndarray) -> int:
-    """Advance up to `max_ticks`; return the ticks done.
+              fast_n: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
+              fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
+              sample_truth: np.ndarray) -> int:
+    """Advance the batch; return the ticks done (lockstep) or the most any vehicle did.
 
     state: (N_STATE, N); values: (N_SIGNALS, N) engine signal rows (read and written);
     target: (4, N) waypoint target; slew: (4,) max setpoint step per tick; entered_at: (N, D) [s];
@@ -53,9 +98,14 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
     -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
     event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, 4) and
     fast_n: (P,) the programs that are plain disjunctions of comparisons (`guardvm.fast_terms`;
-    fast_n = 0: use the stack machine). Out: fired (N,) local id or -1,
-    raised (N,) event bits of the last tick. samples: (max_ticks, N_SIGNALS, K) and
-    sample_truth: (max_ticks, N_TRUTH, K) for `sample_vehicles` (K,) (K may be 0)."""
+    fast_n = 0: use the stack machine); vticks: (N,) ticks each vehicle has done (updated).
+
+    lockstep: every vehicle advances tick by tick and the call ends after the first tick in which
+    any vehicle fired or raised an event (at most `len(samples)` ticks; samples: (T, N_SIGNALS, K)
+    and sample_truth: (T, N_TRUTH, K) receive `sample_vehicles` (K,) every tick).
+    Otherwise each vehicle runs on its own until its own transition or event, or `limit_ticks`
+    (vehicles are independent between events, so the records are the same as in lockstep).
+    Out: fired (N,) local id or -1, raised (N,) event bits of each vehicle's last tick."""
     n = state.shape[1]
     bufs = np.ascontiguousarray(state.T)
     wcmd = np.zeros(L.MAX_MOTORS)
@@ -67,61 +117,50 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
         fired[i] = -1
         raised[i] = 0
     done = 0
-    for k in range(max_ticks):
-        t = (tick0 + k + 1) * dt
-        stop = False
+    if lockstep:
+        for k in range(min(len(samples), limit_ticks - vticks.max())):
+            stop = False
+            for i in range(n):
+                if not running[i]:
+                    continue
+                t = (vticks[i] + 1) * dt
+                hit, ev = _vehicle_tick(bufs[i], i, t, rng, gains, params, motors, limits, rows, activity,
+                                        scoring, values, target, slew, entered_at, attempt_start, leaf, order,
+                                        ops, args, starts, depth, event_mask, fast, fast_n, wcmd, stack,
+                                        alpha, a_t, b_t)
+                vticks[i] += 1
+                if hit >= 0 or ev != 0:
+                    fired[i] = hit
+                    raised[i] = ev
+                    stop = True
+            for j in range(len(sample_vehicles)):
+                v = sample_vehicles[j]
+                _write_truth(bufs[v], v, truth)
+                for s in range(values.shape[0]):
+                    samples[k, s, j] = values[s, v]
+                for s in range(truth.shape[0]):
+                    sample_truth[k, s, j] = truth[s, v]
+            done = k + 1
+            if stop:
+                break
+    else:
         for i in range(n):
             if not running[i]:
                 continue
             buf = bufs[i]
-            ev = _tick(buf, rng, i, gains[i], params, motors, limits, activity[i], values[_NSP, i],
-                       values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], scoring[i], wcmd,
-                       alpha, a_t, b_t)
-            _write_signals(buf, i, rows, values)
-            values[_T_MISSION, i] = t
-            values[_T_ATTEMPT, i] = t - attempt_start[i]
-            for r in range(4):  # rate-limited setpoint towards the target
-                step = target[r, i] - values[_NSP + r, i]
-                if r == 3:
-                    step = _wrap(step)
-                step = min(max(step, -slew[r]), slew[r])
-                values[_NSP + r, i] += step
-            values[_YSP, i] = _wrap(values[_YSP, i])
-            for r in range(3):
-                values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
-            values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
-            values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
-            lf = leaf[i]
-            hit = -1
-            for r in range(order.shape[1]):
-                p = order[lf, r]
-                if p < 0:
+            start = vticks[i]
+            while vticks[i] < limit_ticks:
+                t = (vticks[i] + 1) * dt
+                hit, ev = _vehicle_tick(buf, i, t, rng, gains, params, motors, limits, rows, activity,
+                                        scoring, values, target, slew, entered_at, attempt_start, leaf, order,
+                                        ops, args, starts, depth, event_mask, fast, fast_n, wcmd, stack,
+                                        alpha, a_t, b_t)
+                vticks[i] += 1
+                if hit >= 0 or ev != 0:
+                    fired[i] = hit
+                    raised[i] = ev
                     break
-                if event_mask[p] != 0:
-                    ok = (ev & event_mask[p]) != 0
-                else:
-                    values[_T_STATE, i] = t + _EPS_S - entered_at[i, depth[p]]
-                    if fast_n[p] > 0:
-                        ok = holds_fast(fast[p], fast_n[p], values, i)
-                    else:
-                        ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
-                if ok:
-                    hit = p
-                    break
-            if hit >= 0 or ev != 0:
-                fired[i] = hit
-                raised[i] = ev
-                stop = True
-        for j in range(len(sample_vehicles)):
-            v = sample_vehicles[j]
-            _write_truth(bufs[v], v, truth)
-            for s in range(values.shape[0]):
-                samples[k, s, j] = values[s, v]
-            for s in range(truth.shape[0]):
-                sample_truth[k, s, j] = truth[s, v]
-        done = k + 1
-        if stop:
-            break
+            done = max(done, vticks[i] - start)
     for i in range(n):
         for s in range(bufs.shape[1]):
             state[s, i] = bufs[i, s]

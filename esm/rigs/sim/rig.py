@@ -165,11 +165,11 @@ class SimRig:
 
     def run_mission_ticks(self, commands: Commands, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
                           entered_at: np.ndarray, attempt_start: np.ndarray, leaf: np.ndarray,
-                          program: tuple[np.ndarray, ...], tick0: int, max_ticks: int, fired: np.ndarray,
-                          sample_vehicles: np.ndarray, samples: np.ndarray,
+                          program: tuple[np.ndarray, ...], vticks: np.ndarray, limit_ticks: int,
+                          lockstep: bool, fired: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
                           sample_truth: np.ndarray) -> tuple[int, list[RigEvent]]:
-        """Advance physics and the engine's numeric tick together until a transition holds or an
-        event is raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
+        """Advance physics and the engine's numeric tick together until transitions hold or events
+        are raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
         if not self._all_loaded:
             self._check_gains(commands)
         order, ops, args, starts, depth, event_mask, fast, fast_n = program
@@ -177,8 +177,8 @@ class SimRig:
             self.state, self.rng, self.gains, self.params, self.motors, self.limits, self.rows, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
             np.asarray(commands.running, dtype=np.bool_), values, target, slew, entered_at, attempt_start,
-            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, int(tick0), int(max_ticks), self.dt_s,
-            fired, self.events, sample_vehicles, samples, sample_truth)
+            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, vticks, int(limit_ticks),
+            bool(lockstep), self.dt_s, fired, self.events, sample_vehicles, samples, sample_truth)
         return int(ticks), self._decode_events()
 
     # ------------------------------------------------------------------ extras
