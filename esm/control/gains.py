@@ -122,17 +122,22 @@ LINEARISED: np.ndarray = gains_from_dict({
 LINEARISED.setflags(write=False)
 
 #: the documented hand-tuned set: LINEARISED refined on the simulated testbed through the real
-#: mission by `python tools/tune_hand_gains.py --rounds 12 --batch 96 --rng 0 --seeds 0,1,2,3`
-#: (local log-normal random search inside the initialisation bounds; 12 x 96 candidates x 4
-#: seeds on missions/ose.yaml). It completes OSE on the short tether (about 125k of 150k) and
-#: flies the TSE waypoints on the long tether; see README "Simulated testbed" for the figures.
-#: The position loop is stiffer than LINEARISED (n_P 1.07 rad/m), the pitch loop softer.
+#: missions with tools/tune_hand_gains.py (local log-normal random search inside the
+#: initialisation bounds, 4 seeds per candidate), in two steps:
+#:  1. `--rounds 12 --batch 96 --rng 0` on missions/ose.yaml from LINEARISED, giving
+#:     [506.1, 34.88, 47.25, 554.2, 11.13, 36.8, 1090, 22.78, 212.8, 369.3, 220.5, 205,
+#:      1.068, 0.254, 0.3161, 0.8087, 0.02206, 0.3629];
+#:  2. `--start hand_tuned --also missions/tse.yaml:stage2 --rounds 10 --batch 64 --rng 2` from
+#:     that set (HAND_TUNED held it then), giving the values below.
+#: Over seeds 0-9 it completes OSE 8/10 (mean 118.9k of 150k; 2 x tether_pull), TSE stage 2 on
+#: the long tether 8/10 (111.8k; 2 x vertical_velocity) and the unseen set 4/10 (62.8k) — like
+#: the paper's OSE controllers, it struggles on the unseen waypoints. yaw_P sits at its bound.
 HAND_TUNED: np.ndarray = gains_from_dict({
-    "roll_P": 506.1446, "roll_I": 34.8804, "roll_D": 47.2523,
-    "pitch_P": 554.1908, "pitch_I": 11.1281, "pitch_D": 36.8043,
-    "yaw_P": 1089.9509, "yaw_I": 22.7822, "yaw_D": 212.7929,
-    "h_P": 369.2874, "h_I": 220.5375, "h_D": 204.9829,
-    "n_P": 1.0683, "n_I": 0.254, "n_D": 0.3161,
-    "e_P": 0.8087, "e_I": 0.0221, "e_D": 0.3629,
+    "roll_P": 581.6659, "roll_I": 59.8529, "roll_D": 36.5243,
+    "pitch_P": 520.5165, "pitch_I": 10.2776, "pitch_D": 28.5155,
+    "yaw_P": 1145.9155, "yaw_I": 6.7234, "yaw_D": 211.0843,
+    "h_P": 439.8975, "h_I": 282.6238, "h_D": 308.8193,
+    "n_P": 1.2283, "n_I": 0.1489, "n_D": 0.2709,
+    "e_P": 0.9875, "e_I": 0.0991, "e_D": 0.2803,
 })
 HAND_TUNED.setflags(write=False)
