@@ -399,8 +399,8 @@ class BatchEngine:
             self.attempt_start[vehicle] = now
             self.records[vehicle].attempts.append(Attempt(start_s=now))
         elif action.score == "stop":
-            if self.commands.scoring[vehicle]:
-                attempt = self.records[vehicle].attempts[-1]
+            attempt = self.records[vehicle].attempts[-1]
+            if self.commands.scoring[vehicle] and attempt.scored:  # an erroneous attempt stays at 0
                 attempt.fitness = float(v[_I["fitness"], vehicle])
             self.commands.scoring[vehicle] = False
             v[_I["scoring"], vehicle] = 0.0

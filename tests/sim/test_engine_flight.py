@@ -85,3 +85,19 @@ def test_batch_of_three_equals_single_runs_with_the_same_seeds() -> None:
         assert single.entered == batch[v].entered
         assert [(a.outcome, a.reason, a.fitness, a.end_s) for a in single.attempts] == \
             [(a.outcome, a.reason, a.fitness, a.end_s) for a in batch[v].attempts]
+
+
+def test_camera_dropout_ends_the_attempt_as_erroneous_and_the_candidate_flies_again() -> None:
+    from esm.rigs.sim.rig import SimRig
+
+    loaded = load_mission(OSE)
+    base = open_rig(loaded.mission.rig, OSE)
+    profile = base.profile.with_changes(faults={"camera_dropout_rate": 0.03, "camera_dropout_duration": 0.3})
+    recs = run_batch(loaded, SimRig(profile), 6, gains=np.tile(HAND_TUNED, (6, 1)), seeds=list(range(6)))
+    erroneous = [a for r in recs for a in r.attempts if a.outcome is Outcome.ERRONEOUS]
+    assert erroneous, "no dropout in 6 flights; raise the rate"
+    assert all(a.reason == "tracking_lost" and not a.scored and a.fitness == 0.0 for a in erroneous)
+    for rec in recs:
+        if any(a.outcome is Outcome.ERRONEOUS for a in rec.attempts) and rec.final_state == "done":
+            assert "retry/recover" in [p for _, p in rec.entered]
+            assert rec.result is rec.attempts[-1] and rec.result.scored
