@@ -1,0 +1,61 @@
+"""Ask/tell optimisers, registered as entry points in group `esm.optimisers`
+(`sade` — the paper's self-adaptive DE, `random` — baseline, `cma` — CMA-ES, optional extra).
+
+`make_optimiser(name, population, seed, settings)` builds one over the gain box
+`[LOWER_BOUNDS, UPPER_BOUNDS]` of `esm.control.gains`; `restore_optimiser(state)` rebuilds one
+from its checkpoint. Unknown names or settings raise `EsmError`."""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any
+
+from esm.control.gains import LOWER_BOUNDS, UPPER_BOUNDS
+from esm.errors import EsmError
+from esm.optimisers.base import Ask, Optimiser
+from esm.plugins import OPTIMISERS, available, load_plugin
+
+#: the built-ins, as registered in pyproject; used when the installed metadata predates them
+#: (e.g. a source tree on PYTHONPATH over an older editable install)
+BUILTIN = {
+    "sade": "esm.optimisers.sade:SADE",
+    "random": "esm.optimisers.random_search:RandomSearch",
+    "cma": "esm.optimisers.cmaes:CMAES",
+}
+
+
+def names() -> list[str]:
+    return sorted(set(available(OPTIMISERS)) | set(BUILTIN))
+
+
+def optimiser_class(name: str) -> Any:
+    if name in BUILTIN and name not in available(OPTIMISERS):
+        import importlib
+
+        module, attr = BUILTIN[name].split(":")
+        return getattr(importlib.import_module(module), attr)
+    return load_plugin(OPTIMISERS, name)
+
+
+def make_optimiser(name: str, population: int, seed: int, settings: dict[str, Any] | None = None) -> Optimiser:
+    cls = optimiser_class(name)
+    settings = dict(settings or {})
+    params = inspect.signature(cls.__init__).parameters
+    allowed = [p for p in params if p not in ("self", "lower", "upper", "population", "seed")]
+    unknown = [k for k in settings if k not in allowed]
+    if unknown:
+        raise EsmError(f"experiment.optimiser.settings: unknown setting(s) {', '.join(unknown)} for '{name}'; "
+                       f"known: {', '.join(allowed) or 'none'}")
+    try:
+        return cls(LOWER_BOUNDS, UPPER_BOUNDS, population=population, seed=seed, **settings)
+    except ImportError as exc:
+        raise EsmError(f"optimiser '{name}' needs an optional package: {exc} (pip install 'esm[{name}]')") from None
+    except ValueError as exc:
+        raise EsmError(f"experiment.optimiser: {exc}") from None
+
+
+def restore_optimiser(state: dict[str, Any]) -> Optimiser:
+    return optimiser_class(state["name"]).from_state(state)
+
+
+__all__ = ["Ask", "Optimiser", "available", "make_optimiser", "names", "optimiser_class", "restore_optimiser"]
