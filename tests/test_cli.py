@@ -19,7 +19,7 @@ def test_check_accepts_every_shipped_mission(capsys: pytest.CaptureFixture[str])
     files = [str(p) for p in sorted((ROOT / "missions").glob("*.yaml"))]
     assert main(["check", *files]) == 0
     out = capsys.readouterr().out
-    assert out.count("ok ") == len(files) == 3
+    assert out.count("ok ") == len(files) == 4
 
 
 def test_graph_prints_nested_mermaid_state_diagram(capsys: pytest.CaptureFixture[str]) -> None:
