@@ -53,13 +53,32 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stage", help="stage name (default: the first)")
     r.add_argument("--batch", type=int, default=None,
                    help="vehicles in lockstep (default: one per trajectory; on a rig: 1); N copies of --gains")
-    r.add_argument("--gains", default="hand_tuned", metavar="NAME_OR_FILE",
-                   help="controller gains on a rig: 'hand_tuned' (esm.control.gains.HAND_TUNED) or a YAML "
-                        "file mapping all 18 gain names (roll_P: 300, ...)")
-    r.add_argument("--seed", type=int, default=0, help="noise seed on a rig: vehicle v gets seed S+v")
+    r.add_argument("--gains", default=None, metavar="NAME_OR_FILE",
+                   help="fly one evaluation of these gains instead of running the experiment: 'hand_tuned' "
+                        "(esm.control.gains.HAND_TUNED) or a YAML file mapping all 18 gain names (roll_P: 300, ...)")
+    r.add_argument("--seed", type=int, default=None,
+                   help="experiment seed (default 0; repeat k uses S+k); with --gains: vehicle v gets seed S+v")
+    r.add_argument("--out", type=Path, help="run folder (default runs/<mission>-<timestamp>; with --repeats: "
+                                            "its parent, one sub-folder per repeat)")
+    r.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a killed run from its folder")
+    r.add_argument("--repeats", type=int, default=1, help="independent repeats with seeds S, S+1, ...")
+    r.add_argument("--executor", default="local",
+                   help="where batches fly: local (default), process[:K] (K worker processes), dask://HOST:PORT")
+    r.add_argument("--acceptance", type=Path, help="acceptance mission of the bootstrap (default: "
+                                                   "acceptance.yaml beside the mission or missions/acceptance.yaml)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--realtime", action="store_true", help="pace ticks at the control rate (wall clock)")
     r.add_argument("--json", action="store_true", help="print the records as JSON")
     r.set_defaults(func=_run)
+
+    ls = sub.add_parser("runs", help="list stored runs (folders with a run.db) and their status")
+    ls.add_argument("folder", nargs="?", type=Path, default=Path("runs"))
+    ls.set_defaults(func=_runs)
+
+    sh = sub.add_parser("show", help="print the summary of a run folder")
+    sh.add_argument("folder", type=Path)
+    sh.add_argument("--json", action="store_true", help="print summary.json as it is")
+    sh.set_defaults(func=_show)
     return p
 
 
@@ -108,6 +127,14 @@ def _stage_name(loaded, stage: str | None) -> str:  # type: ignore[no-untyped-de
 
 
 def _run(args: argparse.Namespace) -> int:
+    if not args.dry_run and args.gains is None:
+        from esm.experiment.cli import run_experiments
+
+        return run_experiments(args)
+    if args.gains is None:
+        args.gains = "hand_tuned"
+    if args.seed is None:
+        args.seed = 0
     from esm.engine.batch import run_batch
     from esm.engine.clock import RealTimeClock, SimClock
     from esm.mission.load import load_mission
@@ -155,6 +182,18 @@ def _run(args: argparse.Namespace) -> int:
     if isinstance(clock, RealTimeClock):
         print(json.dumps(clock.stats()), file=sys.stderr)
     return EXIT_OK
+
+
+def _runs(args: argparse.Namespace) -> int:
+    from esm.experiment.cli import list_runs
+
+    return list_runs(args.folder)
+
+
+def _show(args: argparse.Namespace) -> int:
+    from esm.experiment.cli import show_run
+
+    return show_run(args.folder, as_json=args.json)
 
 
 def _gains(spec: str):  # type: ignore[no-untyped-def]

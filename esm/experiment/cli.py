@@ -1,0 +1,143 @@
+"""`esm run` (experiment path), `esm runs`, `esm show`: progress lines and summaries."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sqlite3
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from esm.errors import EsmError
+
+
+def progress_line(e: dict[str, Any]) -> str:
+    def f(x: float | None) -> str:
+        return "-" if x is None else f"{x:9.1f}"
+
+    def r(x: float | None) -> str:
+        return "  -  " if x is None else f"{x:5.3f}"
+
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(e["reasons"].items(), key=lambda kv: -kv[1]))
+    return (f"{e['stage']:>8} gen {e['generation']:3d}  best {f(e['best'])} mean {f(e['mean'])} "
+            f"worst {f(e['worst'])}  success {e['successes']:2d}/{e['population']}  CR {r(e['mean_CR'])} "
+            f"F {r(e['mean_F'])}  {e.get('evals_per_s', 0.0):6.1f} eval/s  [{reasons}]")
+
+
+def summary_text(s: dict[str, Any]) -> str:
+    lines = [f"run {s['mission']} seed {s['seed']}: {s['status']}, convergence generation "
+             f"{s['convergence_generation'] if s['convergence_generation'] is not None else '- (not converged)'}"]
+    for st in s["stages"]:
+        cg = st["convergence_generation"]
+        lines.append(f"  stage {st['name']} ({st['until']}): "
+                     + (f"handed over at generation {cg}" if cg is not None else "budget spent before its rule held")
+                     + (f", best fitness {st['best_fitness']:.1f}" if st["best_fitness"] is not None else ""))
+    lines.append(f"  best fitness {s['best_fitness']:.1f}; {s['generations']} generations, {s['evaluations']} "
+                 f"evaluations, {s['acceptance_flights']} acceptance flights ({s['rejects']} rejects), "
+                 f"{s['erroneous_trials']} erroneous trials, {s['wall_s']:.1f} s wall")
+    lines.append("  best gains: " + ", ".join(f"{k} {v:.4g}" for k, v in s["best_gains"].items()))
+    return "\n".join(lines)
+
+
+def run_experiments(args: argparse.Namespace) -> int:
+    from esm.experiment.executors import make_executor
+    from esm.experiment.runner import ExperimentRun
+    from esm.mission.load import load_mission
+
+    if args.repeats < 1:
+        raise EsmError(f"--repeats: expected at least 1, got {args.repeats}")
+    if args.resume and args.repeats != 1:
+        raise EsmError("--resume continues one run folder; it cannot be combined with --repeats")
+    seed = 0 if args.seed is None else args.seed
+    if args.resume:
+        from esm.experiment.store import RunStore
+
+        if not (args.resume / "run.db").is_file():
+            raise EsmError(f"--resume: {args.resume} is not a run folder (no run.db)")
+        store = RunStore(args.resume)
+        stored_seed, stored_path = store.get_meta("seed"), store.get_meta("mission_path")
+        store.close()
+        if args.seed is not None and args.seed != stored_seed:
+            raise EsmError(f"--resume: the run was started with --seed {stored_seed}, not {args.seed}")
+        seed = stored_seed
+        folders = [args.resume]
+        if Path(stored_path).resolve() != args.file.resolve():
+            raise EsmError(f"--resume: the run was started from {stored_path}, not {args.file}")
+    else:
+        name = load_mission(args.file).mission.name
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        base = args.out or Path("runs") / f"{name}-{stamp}"
+        folders = [base] if args.repeats == 1 else [base / f"r{k:02d}" for k in range(args.repeats)]
+        for folder in folders:
+            if (folder / "run.db").exists():
+                raise EsmError(f"--out: {folder} already holds a run; use --resume {folder} to continue it")
+    executor = make_executor(args.executor)
+    summaries = []
+    try:
+        for k, folder in enumerate(folders):
+            def show(entry: dict[str, Any]) -> None:
+                if not args.quiet:
+                    print(progress_line(entry), file=sys.stderr, flush=True)
+
+            run = ExperimentRun(args.file, folder, seed=seed + k, executor=executor, acceptance=args.acceptance,
+                                progress=show)
+            print(f"run folder {folder} (seed {seed + k}, executor {args.executor})", file=sys.stderr)
+            summary = run.run()
+            summaries.append(summary)
+            print(summary_text(summary))
+    finally:
+        executor.close()
+    if len(summaries) > 1:
+        cgs = [s["convergence_generation"] for s in summaries]
+        done = [c for c in cgs if c is not None]
+        import numpy as np
+
+        stats = f"mean {np.mean(done):.2f} +- {np.std(done, ddof=1) if len(done) > 1 else 0.0:.2f}" if done else "-"
+        print(f"{len(summaries)} repeats: convergence generations {cgs} ({len(done)} converged; {stats})")
+    return 0
+
+
+def _meta(db: Path) -> dict[str, Any]:
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        meta = {k: json.loads(v) for k, v in con.execute("SELECT key, value FROM meta")}
+        meta["evaluations"] = con.execute("SELECT COUNT(*) FROM evaluations WHERE kind = 'eval'").fetchone()[0]
+    finally:
+        con.close()
+    return meta
+
+
+def list_runs(folder: Path) -> int:
+    dbs = sorted(folder.glob("**/run.db")) if folder.is_dir() else []
+    if not dbs:
+        print(f"no runs under {folder}")
+        return 0
+    for db in dbs:
+        meta = _meta(db)
+        status = meta.get("status", "?")
+        if status == "running":
+            status = "incomplete (running, or killed: esm run FILE --resume DIR)"
+        summary = db.parent / "summary.json"
+        extra = ""
+        if summary.is_file():
+            s = json.loads(summary.read_text())
+            extra = f", convergence generation {s['convergence_generation']}, best {s['best_fitness']:.1f}"
+        print(f"{db.parent}: {meta.get('mission')} seed {meta.get('seed')}, {meta['evaluations']} evaluations, "
+              f"{status}{extra}")
+    return 0
+
+
+def show_run(folder: Path, as_json: bool = False) -> int:
+    summary = folder / "summary.json"
+    if not summary.is_file():
+        if (folder / "run.db").is_file():
+            meta = _meta(folder / "run.db")
+            print(f"{folder}: {meta.get('mission')} seed {meta.get('seed')}, {meta['evaluations']} evaluations so "
+                  f"far, no summary yet (status {meta.get('status')})")
+            return 1
+        raise EsmError(f"{folder}: not a run folder (no run.db)")
+    s = json.loads(summary.read_text())
+    print(json.dumps(s, indent=1) if as_json else summary_text(s))
+    return 0

@@ -1,0 +1,123 @@
+"""Where a batch of candidates is flown. Every executor returns, for `gains: (M, 18)` and
+`seeds: (M,)`, the engine's `VehicleRecord`s in input order; a vehicle's result depends only on
+its gains and seed (lockstep batching does not couple vehicles), so every executor gives the same
+numbers as the local one.
+
+- `local`: one in-process `run_batch` over the whole batch (the default; the sim rig is batched).
+- `process[:K]`: a pool of K worker processes (default: CPU count), the batch split into K parts.
+- `dask://HOST:PORT`: a Dask `distributed` scheduler; the batch is split over its workers
+  (optional extra `esm[dask]`). Workers must see the mission and rig files at the same paths.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from esm.engine.records import VehicleRecord
+from esm.errors import EsmError
+
+
+class Executor(Protocol):
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]: ...
+
+    def close(self) -> None: ...
+
+
+_CACHE: dict[Path, tuple[Any, Any]] = {}
+
+
+def _mission_and_rig(mission: Path) -> tuple[Any, Any]:
+    """Loaded mission and its rig, once per process and mission file."""
+    mission = Path(mission).resolve()
+    if mission not in _CACHE:
+        from esm.mission.load import load_mission
+        from esm.rigs.profiles import open_rig
+
+        loaded = load_mission(mission)
+        _CACHE[mission] = (loaded, open_rig(loaded.mission.rig, mission))
+    return _CACHE[mission]
+
+
+def evaluate_chunk(mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+    from esm.engine.batch import run_batch
+
+    if len(seeds) == 0:
+        return []
+    loaded, rig = _mission_and_rig(mission)
+    return run_batch(loaded, rig, len(seeds), stage=stage, seeds=[int(s) for s in seeds], gains=gains)
+
+
+class LocalExecutor:
+    name = "local"
+
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+        return evaluate_chunk(mission, stage, gains, seeds)
+
+    def close(self) -> None:
+        pass
+
+
+def _split(gains: np.ndarray, seeds: np.ndarray, parts: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    idx = [i for i in np.array_split(np.arange(len(seeds)), max(1, min(parts, len(seeds)))) if len(i)]
+    return [(gains[i], seeds[i]) for i in idx]
+
+
+class ProcessExecutor:
+    name = "process"
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or os.cpu_count() or 1
+        self.pool = ProcessPoolExecutor(self.workers)
+
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+        parts = _split(gains, seeds, self.workers)
+        futures = [self.pool.submit(evaluate_chunk, mission, stage, g, s) for g, s in parts]
+        return _renumber([r for f in futures for r in f.result()])
+
+    def close(self) -> None:
+        self.pool.shutdown()
+
+
+class DaskExecutor:
+    name = "dask"
+
+    def __init__(self, address: str):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise EsmError("--executor dask://...: needs the optional extra (pip install 'esm[dask]')") from None
+        self.client = Client(address)
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+        futures = [self.client.submit(evaluate_chunk, Path(mission).resolve(), stage, g, s, pure=False)
+                   for g, s in _split(gains, seeds, self.workers)]
+        return _renumber([r for chunk in self.client.gather(futures) for r in chunk])
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def _renumber(records: list[VehicleRecord]) -> list[VehicleRecord]:
+    for i, rec in enumerate(records):
+        rec.vehicle = i
+    return records
+
+
+def make_executor(spec: str) -> Executor:
+    """`local`, `process`, `process:K` or `dask://HOST:PORT`."""
+    if spec == "local":
+        return LocalExecutor()
+    if spec == "process" or spec.startswith("process:"):
+        k = spec.partition(":")[2]
+        if k and not k.isdigit():
+            raise EsmError(f"--executor: expected process:K with K a number, got '{spec}'")
+        return ProcessExecutor(int(k) if k else None)
+    if spec.startswith("dask://"):
+        return DaskExecutor("tcp://" + spec[len("dask://"):])
+    raise EsmError(f"--executor: unknown executor '{spec}'; expected local, process[:K] or dask://HOST:PORT")

@@ -1,0 +1,335 @@
+"""One experiment run: bootstrap, stages of generations, handover, reseed, budgets, resume.
+
+Lifecycle (`ExperimentRun.run()`), one *unit* at a time, each followed by an atomic checkpoint:
+  bootstrap   draw random gain sets in the initialisation box, batch by batch (N per batch), fly
+              each on the acceptance mission; the first N accepted form the population; every
+              rejected set is stored (kind `accept`) and counted.
+  stage_init  generation 0 of a stage: fly the stage's initial population (the bootstrap, the
+              reseeded copies of the previous stage's best, or the previous population) and
+              start a fresh optimiser (`experiment.optimiser`) from it.
+  generation  ask one child per parent, fly them in one batch; every child that completed the
+              waypoint set flies `reevaluations` more times (a second batch) and gets the mean
+              fitness of its flights; it is a *success* if it completed every flight. Greedy
+              one-to-one selection (the optimiser's `tell`) decides which slots it replaces.
+After stage_init and every generation the stage's handover rule is checked (`first_success`: a
+success is in the population; `all_successful`: every slot is a success). The next stage starts
+from `reseed` (copies of the best successful controller, each gain + U(-noise, +noise) x its
+initialisation range, clipped to [0, upper]), or from the population as it is when no reseed is
+given. The run ends when the last stage hands over (status `converged`) or the budget is spent
+(`budget`: total generations over all stages, or total stage flights, checked between generations).
+
+Seeds: every flight's rig seed is a hash of (run seed, kind, stage, generation, individual,
+flight); the optimiser's seed is a hash of (run seed, stage). So a run is fixed by its seed and a
+resumed run reproduces an uninterrupted one exactly: evaluations already in the store are read
+back instead of flown, and the optimiser continues from its checkpointed state.
+
+A flight whose every attempt was erroneous (the mission's retry budget spent) has no fitness: a
+child without any scored flight is told as NaN (it replaces nothing); a re-evaluation without a
+scored attempt is left out of the mean and makes the candidate unsuccessful.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from esm.control.gains import GAIN_NAMES, LOWER_BOUNDS, UPPER_BOUNDS, gains_to_dict, random_gains
+from esm.errors import EsmError
+from esm.experiment.executors import Executor, LocalExecutor
+from esm.experiment.store import Flight, Key, RunStore, flight_from_record, sha256_file, write_atomic
+from esm.mission.load import LoadedMission, load_mission
+from esm.mission.schema import HandoverRule
+from esm.optimisers import make_optimiser, restore_optimiser
+
+MAX_BOOTSTRAP_BATCHES = 100
+
+
+def derive_seed(*parts: Any) -> int:
+    """A 63-bit seed from any JSON-able parts (stable across processes and platforms)."""
+    digest = hashlib.blake2b(json.dumps(parts).encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") >> 1
+
+
+def find_acceptance(mission_path: Path) -> Path:
+    """`acceptance.yaml` beside the mission, else `missions/acceptance.yaml` in a parent folder."""
+    here = Path(mission_path).resolve().parent
+    for d in (here, *here.parents[:3]):
+        for candidate in (d / "acceptance.yaml", d / "missions" / "acceptance.yaml"):
+            if candidate.is_file():
+                return candidate
+    raise EsmError(f"{mission_path}: no acceptance mission found "
+                   "(acceptance.yaml beside it or missions/acceptance.yaml)")
+
+
+class ExperimentRun:
+    def __init__(self, mission_path: Path, folder: Path, *, seed: int = 0, executor: Executor | None = None,
+                 acceptance: Path | None = None, progress: Callable[[dict[str, Any]], None] | None = None,
+                 overrides: dict[str, Any] | None = None):
+        """`overrides`: `Experiment` fields replaced for this run (tests: small budgets)."""
+        self.mission_path = Path(mission_path).resolve()
+        self.loaded: LoadedMission = load_mission(self.mission_path)
+        if overrides:
+            exp = self.loaded.mission.experiment.model_copy(update=overrides)
+            self.loaded.mission = self.loaded.mission.model_copy(update={"experiment": exp})
+        self.exp = self.loaded.mission.experiment
+        self.acceptance_path = Path(acceptance).resolve() if acceptance else find_acceptance(self.mission_path)
+        self.acceptance = load_mission(self.acceptance_path)
+        self.seed = int(seed)
+        self.executor = executor or LocalExecutor()
+        self.progress = progress
+        self.store = RunStore(folder)
+        self.folder = self.store.folder
+        from esm.rigs.profiles import find_profile
+
+        self.rig_profile = find_profile(self.loaded.mission.rig, self.mission_path)
+        self.rig_sha = sha256_file(self.rig_profile)
+        self.n = self.exp.population
+        self.flown = 0  # flights flown (not read back) in this session
+        self._wall0 = time.perf_counter()
+        self._init_store()
+
+    # -- store setup -----------------------------------------------------------------------------
+    def _init_store(self) -> None:
+        meta = {"mission": self.loaded.mission.name, "mission_path": str(self.mission_path),
+                "mission_sha256": self.loaded.sha256, "acceptance_sha256": self.acceptance.sha256,
+                "rig_profile": self.loaded.mission.rig, "rig_sha256": self.rig_sha, "seed": self.seed,
+                "experiment": self.exp.model_dump(mode="json", by_alias=True)}
+        old = {k: self.store.get_meta(k) for k in meta}
+        if old["mission_sha256"] is not None:
+            changed = [k for k, v in meta.items() if k != "mission_path" and old[k] != v]
+            if changed:
+                raise EsmError(f"{self.folder}: cannot resume, changed since the run started: {', '.join(changed)}")
+            return
+        self.store.set_meta(**meta, status="running", created=time.strftime("%Y-%m-%dT%H:%M:%S"))
+        dump = json.dumps(self.loaded.mission.model_dump(mode="json", by_alias=True), indent=1)
+        write_atomic(self.folder / "mission.yaml", "# resolved mission (JSON is YAML)\n" + dump + "\n")
+        write_atomic(self.folder / "acceptance.yaml", json.dumps(
+            self.acceptance.mission.model_dump(mode="json", by_alias=True), indent=1) + "\n")
+        shutil.copyfile(self.rig_profile, self.folder / "rig.yaml")
+
+    # -- flying with the store -------------------------------------------------------------------
+    def _fly(self, keys: list[Key], gains: np.ndarray, meta: dict[str, np.ndarray], stage_name: str,
+             acceptance: bool = False) -> list[Flight]:
+        """Flights for `keys` (row j flies `gains[j]`): read back from the store, or flown and
+        committed there first."""
+        stored = self.store.lookup(keys)
+        missing = [j for j, k in enumerate(keys) if k not in stored]
+        if missing:
+            loaded = self.acceptance if acceptance else self.loaded
+            path = self.acceptance_path if acceptance else self.mission_path
+            stage = loaded.mission.experiment.stages[0].name if acceptance else stage_name
+            seeds = np.array([derive_seed(self.seed, *keys[j]) for j in missing], dtype=np.int64)
+            t0 = time.perf_counter()
+            records = self.executor.evaluate(path, stage, gains[missing], seeds)
+            wall = (time.perf_counter() - t0) / len(missing)
+            rows = []
+            for j, seed, rec in zip(missing, seeds.tolist(), records, strict=True):
+                kind, si, gen, ind, flight = keys[j]
+                fl = flight_from_record(rec)
+                rows.append({
+                    "run": self.folder.name, "kind": kind, "stage": si, "stage_name": stage, "generation": gen,
+                    "individual": ind, "flight": flight, "gains": json.dumps(gains[j].tolist()),
+                    "cr": _num(meta.get("CR"), j), "f": _num(meta.get("F"), j), "fitness": fl.fitness,
+                    "components": None, "completed": int(fl.completed), "outcome": fl.outcome, "reason": fl.reason,
+                    "attempts": len(rec.attempts), "erroneous": fl.erroneous, "final_state": rec.final_state,
+                    "seed": seed, "rig_sha256": self.rig_sha, "mission_sha256": loaded.sha256,
+                    "sim_s": rec.end_s, "wall_s": wall})
+                stored[keys[j]] = fl
+            self.store.add(rows, records)
+            self.flown += len(missing)
+        return [stored[k] for k in keys]
+
+    def _evaluate(self, si: int, gen: int, gains: np.ndarray, meta: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Fly a generation (first flights, then re-evaluations of the completers)."""
+        name = self.exp.stages[si].name
+        m = len(gains)
+        first = self._fly([("eval", si, gen, i, 0) for i in range(m)], gains, meta, name)
+        done = [i for i in range(m) if first[i].completed]
+        r = self.exp.reevaluations
+        keys = [("eval", si, gen, i, k) for i in done for k in range(1, r + 1)]
+        again = self._fly(keys, gains[np.repeat(done, r)] if done else gains[:0],
+                          {k: v[np.repeat(done, r)] for k, v in meta.items()} if done else {}, name) if keys else []
+        fitness = np.full(m, np.nan)
+        success = np.zeros(m, bool)
+        for i in range(m):
+            flights = [first[i]] + ([again[done.index(i) * r + k] for k in range(r)] if i in done else [])
+            scored = [f.fitness for f in flights if f.fitness is not None]
+            fitness[i] = float(np.mean(scored)) if scored else np.nan
+            success[i] = all(f.completed for f in flights) and first[i].completed
+        reasons = Counter(_reason(f) for f in first)
+        erroneous = sum(f.erroneous for f in first) + sum(f.erroneous for f in again)
+        return {"fitness": fitness, "success": success, "reasons": dict(sorted(reasons.items())),
+                "erroneous": erroneous}
+
+    # -- units -----------------------------------------------------------------------------------
+    def _bootstrap(self, ck: dict[str, Any]) -> None:
+        accepted: list[np.ndarray] = []
+        rejects = 0
+        name = self.acceptance.mission.experiment.stages[0].name
+        for b in range(MAX_BOOTSTRAP_BATCHES):
+            gains = random_gains(np.random.default_rng(derive_seed(self.seed, "bootstrap", b)), self.n)
+            flights = self._fly([("accept", 0, b, i, 0) for i in range(self.n)], gains, {}, name, acceptance=True)
+            for i, f in enumerate(flights):
+                if len(accepted) == self.n:
+                    break
+                if f.completed:
+                    accepted.append(gains[i])
+                else:
+                    rejects += 1
+            ck["erroneous"] += sum(f.erroneous for f in flights)
+            if len(accepted) == self.n:
+                break
+        else:
+            raise EsmError(f"bootstrap: only {len(accepted)} of {self.n} random gain sets passed the acceptance "
+                           f"flight in {MAX_BOOTSTRAP_BATCHES} batches ({self.acceptance_path})")
+        ck.update(phase="stage_init", stage=0, pending=np.array(accepted).tolist(), rejects=rejects,
+                  bootstrap_batches=b + 1)
+
+    def _stage_init(self, ck: dict[str, Any]) -> None:
+        si = ck["stage"]
+        gains = np.array(ck["pending"], dtype=np.float64)
+        opt = make_optimiser(self.exp.optimiser.name, self.n, derive_seed(self.seed, "optimiser", si),
+                             dict(self.exp.optimiser.settings))
+        res = self._evaluate(si, 0, gains, {})
+        opt.initialise(gains, res["fitness"])
+        ck.update(phase="generation", generation=0, pending=None, optimiser=opt.state(),
+                  success=res["success"].tolist())
+        ck["erroneous"] += res["erroneous"]
+        self._record(ck, opt, res)
+
+    def _generation(self, ck: dict[str, Any]) -> None:
+        si, gen = ck["stage"], ck["generation"] + 1
+        opt = restore_optimiser(ck["optimiser"])
+        ask = opt.ask(self.n)
+        res = self._evaluate(si, gen, ask.gains, ask.meta)
+        replaced = opt.tell(res["fitness"])
+        success = np.array(ck["success"], bool)
+        success[replaced] = res["success"][replaced]
+        ck.update(generation=gen, optimiser=opt.state(), success=success.tolist())
+        ck["erroneous"] += res["erroneous"]
+        ck["generations_total"] += 1
+        self._record(ck, opt, res)
+
+    def _record(self, ck: dict[str, Any], opt: Any, res: dict[str, Any]) -> None:
+        gains, fit, meta = opt.population()
+        success = np.array(ck["success"], bool)
+        finite = fit[np.isfinite(fit)]
+        entry = {
+            "stage": self.exp.stages[ck["stage"]].name, "generation": ck["generation"],
+            "best": float(finite.max()) if len(finite) else None,
+            "mean": float(finite.mean()) if len(finite) else None,
+            "worst": float(finite.min()) if len(finite) else None,
+            "successes": int(success.sum()), "population": self.n,
+            "mean_CR": _mean(meta.get("CR")), "mean_F": _mean(meta.get("F")), "reasons": res["reasons"],
+            "evaluations": self.store.count("eval"),
+        }
+        ck["history"].append(entry)
+        if self.progress:
+            wall = time.perf_counter() - self._wall0
+            self.progress({**entry, "evals_per_s": self.flown / wall if wall > 0 else 0.0})
+        self._handover(ck, gains, fit, success)
+
+    def _handover(self, ck: dict[str, Any], gains: np.ndarray, fit: np.ndarray, success: np.ndarray) -> None:
+        si = ck["stage"]
+        stage = self.exp.stages[si]
+        rule_met = success.any() if stage.until is HandoverRule.FIRST_SUCCESS else success.all()
+        if rule_met:
+            ck["stages"].append({"name": stage.name, "convergence_generation": ck["generation"],
+                                 "until": stage.until.value, "best_fitness": _nanmax(fit)})
+            if si + 1 == len(self.exp.stages):
+                ck.update(phase="done", status="converged")
+                return
+            pool = np.flatnonzero(success) if success.any() else np.arange(self.n)
+            best = gains[pool[np.nanargmax(np.where(np.isnan(fit[pool]), -np.inf, fit[pool]))]]
+            nxt = self.exp.stages[si + 1]
+            if nxt.reseed is not None:
+                rng = np.random.default_rng(derive_seed(self.seed, "reseed", si + 1))
+                span = UPPER_BOUNDS - LOWER_BOUNDS
+                noise = rng.uniform(-nxt.reseed.noise, nxt.reseed.noise, (self.n, len(span))) * span
+                pending = np.clip(best + noise, LOWER_BOUNDS, UPPER_BOUNDS)
+            else:
+                pending = gains
+            ck.update(phase="stage_init", stage=si + 1, pending=pending.tolist(), handover_best=best.tolist())
+            return
+        b = self.exp.budget
+        if ck["generations_total"] >= b.generations or self.store.count("eval") >= b.evaluations:
+            ck["stages"].append({"name": stage.name, "convergence_generation": None, "until": stage.until.value,
+                                 "best_fitness": _nanmax(fit)})
+            ck.update(phase="done", status="budget")
+
+    # -- the run ---------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        ck = self.store.load_checkpoint() or {
+            "phase": "bootstrap", "stage": 0, "generation": 0, "generations_total": 0, "erroneous": 0,
+            "rejects": 0, "history": [], "stages": [], "wall_s": 0.0, "status": "running"}
+        wall_before = ck["wall_s"]
+        units = {"bootstrap": self._bootstrap, "stage_init": self._stage_init, "generation": self._generation}
+        try:
+            while ck["phase"] != "done":
+                units[ck["phase"]](ck)
+                ck["wall_s"] = wall_before + time.perf_counter() - self._wall0
+                self.store.save_checkpoint(ck)
+            summary = self._summary(ck, wall_before)
+            write_atomic(self.folder / "summary.json", json.dumps(summary, indent=1) + "\n")
+            self.store.set_meta(status=ck["status"])
+            return summary
+        finally:
+            self.store.close()
+
+    def _summary(self, ck: dict[str, Any], wall_before: float) -> dict[str, Any]:
+        opt = restore_optimiser(ck["optimiser"])
+        gains, fit, _ = opt.population()
+        best = int(np.nanargmax(np.where(np.isnan(fit), -np.inf, fit)))
+        converged = ck["status"] == "converged"
+        return {
+            "mission": self.loaded.mission.name, "seed": self.seed, "status": ck["status"],
+            "convergence_generation": sum(s["convergence_generation"] for s in ck["stages"]) if converged else None,
+            "stages": ck["stages"], "best_fitness": float(fit[best]), "best_gains": gains_to_dict(gains[best]),
+            "final_population": {"gains": gains.tolist(), "fitness": [_none(x) for x in fit.tolist()],
+                                 "success": ck["success"], "gain_names": list(GAIN_NAMES)},
+            "generations": ck["generations_total"], "evaluations": self.store.count("eval"),
+            "acceptance_flights": self.store.count("accept"), "rejects": ck["rejects"],
+            "erroneous_trials": ck["erroneous"], "wall_s": wall_before + time.perf_counter() - self._wall0,
+            "optimiser": self.exp.optimiser.name, "population": self.n,
+            "mission_sha256": self.loaded.sha256, "rig_sha256": self.rig_sha,
+            "rates": [{"stage": h["stage"], "generation": h["generation"], "mean_CR": h["mean_CR"],
+                       "mean_F": h["mean_F"]} for h in ck["history"]],
+            "history": ck["history"],
+        }
+
+
+def _reason(f: Flight) -> str:
+    if f.completed:
+        return "completed"
+    if f.fitness is None:
+        return f"no_result:{f.reason}"
+    return f"{f.outcome}:{f.reason}"
+
+
+def _num(a: np.ndarray | None, j: int) -> float | None:
+    if a is None:
+        return None
+    x = float(a[j])
+    return None if np.isnan(x) else x
+
+
+def _mean(a: np.ndarray | None) -> float | None:
+    if a is None or np.isnan(a).all():
+        return None
+    return float(np.nanmean(a))
+
+
+def _nanmax(a: np.ndarray) -> float | None:
+    return float(np.nanmax(a)) if np.isfinite(a).any() else None
+
+
+def _none(x: float) -> float | None:
+    return None if np.isnan(x) else x
