@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from esm.cli import main
+from esm.errors import EsmError
 from esm.experiment import ExperimentRun, make_executor
 from esm.experiment.runner import derive_seed
 
@@ -109,7 +110,7 @@ def test_resume_of_a_changed_mission_is_refused(small_mission: Path, reference: 
                                                 tmp_path: Path) -> None:
     folder = tmp_path / "run"
     assert _cli(small_mission, folder, kill_at="commit:1").returncode == -signal.SIGKILL
-    with pytest.raises(Exception, match="changed since the run started: seed"):
+    with pytest.raises(EsmError, match="changed since the run started: seed"):
         ExperimentRun(small_mission, folder, seed=2)
 
 
@@ -160,3 +161,15 @@ def test_cli_rejects_bad_executor_and_resume(small_mission: Path, tmp_path: Path
     assert "unknown executor 'carrier-pigeon'" in capsys.readouterr().err
     assert main(["run", str(small_mission), "--resume", str(tmp_path)]) == 2
     assert "is not a run folder" in capsys.readouterr().err
+
+
+def test_cli_repeats_progress_and_summary(small_mission: Path, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(small_mission), "--seed", "5", "--repeats", "2", "--out", str(tmp_path / "rep")]) == 0
+    captured = capsys.readouterr()
+    assert "  stage1 gen   0  best" in captured.err and "success" in captured.err and "eval/s" in captured.err
+    assert "2 repeats: convergence generations" in captured.out
+    seeds = [json.loads((tmp_path / "rep" / f"r{k:02d}" / "summary.json").read_text())["seed"] for k in range(2)]
+    assert seeds == [5, 6]
+    assert main(["run", str(small_mission), "--out", str(tmp_path / "rep" / "r00")]) == 2
+    assert "already holds a run; use --resume" in capsys.readouterr().err
