@@ -15,25 +15,12 @@ from esm.errors import EsmError
 from esm.optimisers.base import Ask, Optimiser
 from esm.plugins import OPTIMISERS, available, load_plugin
 
-#: the built-ins, as registered in pyproject; used when the installed metadata predates them
-#: (e.g. a source tree on PYTHONPATH over an older editable install)
-BUILTIN = {
-    "sade": "esm.optimisers.sade:SADE",
-    "random": "esm.optimisers.random_search:RandomSearch",
-    "cma": "esm.optimisers.cmaes:CMAES",
-}
-
 
 def names() -> list[str]:
-    return sorted(set(available(OPTIMISERS)) | set(BUILTIN))
+    return available(OPTIMISERS)
 
 
 def optimiser_class(name: str) -> Any:
-    if name in BUILTIN and name not in available(OPTIMISERS):
-        import importlib
-
-        module, attr = BUILTIN[name].split(":")
-        return getattr(importlib.import_module(module), attr)
     return load_plugin(OPTIMISERS, name)
 
 

@@ -35,7 +35,7 @@ def _wrap(x: float) -> float:
     return x - _TWO_PI * math.floor(x / _TWO_PI + 0.5)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _vehicle_tick(buf: np.ndarray, i: int, t: float, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
                   motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, activity: np.ndarray,
                   scoring: np.ndarray, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
