@@ -65,7 +65,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 3  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 4  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -218,17 +218,22 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
         eh = -prm[L.P_ERR_H] if act == LAND else _clamp(hsp - s[L.S_HF], prm[L.P_ERR_H])
         d_t, s[L.S_I_H], sh = _pid(eh, -s[L.S_VV_EST], s[L.S_I_H], g[9], g[10], g[11], dlim, dt)
         nsat = sr + sp + sw + sh
+        s[L.S_D_ROLL], s[L.S_D_PITCH], s[L.S_D_YAW], s[L.S_D_T] = d_roll, d_pitch, d_yaw, d_t
         base = prm[L.P_PWM_TRIM] + d_t
         for k in range(nmot):
             u = base + mot[k, L.M_ROLL] * d_roll + mot[k, L.M_PITCH] * d_pitch \
                 + mot[k, L.M_YAW] * d_yaw
             u = min(max(u, lo), hi)
+            s[L.S_PWM + k] = u
             wcmd[k] = widle + (wmax - widle) * (u - lo) / (hi - lo)
     else:
         for k in range(L.S_I_ROLL, L.S_PITCH_SP + 1):
             s[k] = 0.0
+        for k in range(L.S_D_ROLL, L.S_D_T + 1):
+            s[k] = 0.0
         for k in range(nmot):
             wcmd[k] = widle if armed else 0.0
+            s[L.S_PWM + k] = lo if armed else 0.0
     s[L.S_NSAT] = nsat
 
     # ------------------------------------------------------------ wind (fan + turbulence)

@@ -11,7 +11,7 @@ changes.
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 
 MAX_MOTORS = 8
 
@@ -50,8 +50,13 @@ S_OMEGA = 13  # 8 motor speeds [rad/s]
     S_RING_IDX, S_DROP_T, S_LINK_T, S_TRACKING, S_LINK,
     S_I_ROLL, S_I_PITCH, S_I_YAW, S_I_H, S_I_N, S_I_E, S_ROLL_SP, S_PITCH_SP,
     S_FITNESS, S_NSAT, S_TICKS, S_TDIST, S_WIND_N, S_WIND_E,
-) = range(21, 21 + 49)
-S_HIST_N = 21 + 49  # 5 camera north samples (oldest first)
+    S_D_ROLL, S_D_PITCH, S_D_YAW, S_D_T,
+) = range(21, 21 + 53)
+# S_D_*: this tick's PID outputs delta_phi, delta_theta, delta_psi, delta_T [PWM] (0 when not
+# flying); S_PWM: 8 motor commands after the mixer and clamp [PWM] (pwm_min when armed on the
+# ground, 0 when disarmed). Written for telemetry only; nothing reads them back.
+S_PWM = 21 + 53
+S_HIST_N = S_PWM + MAX_MOTORS  # 5 camera north samples (oldest first)
 S_HIST_E = S_HIST_N + 5
 S_HIST_H = S_HIST_E + 5
 S_RING_N = S_HIST_H + 5

@@ -161,6 +161,42 @@ class SimRig:
         self.batch = 0
 
     # ------------------------------------------------------------------ extras
+    def telemetry(self, vehicles: np.ndarray) -> dict[str, np.ndarray]:
+        """Read-only view of kernel internals for logging, as of the last tick (K = len(vehicles)):
+
+        pid: (4, K) PID outputs delta_phi, delta_theta, delta_psi, delta_T [PWM] (0 when not flying);
+        pwm: (n_motors, K) motor commands after mixer and clamp [PWM] (pwm_min armed on the floor,
+        0 disarmed); omega: (n_motors, K) motor speeds [rad/s]; wind: (2, K) wind at the vehicle
+        north, east [m/s]; n_saturated: (K,) PID outputs at their limit (f_l of Appendix A);
+        thrust: (K,) [N]. The arrays are copies; the kernel is not slowed (it stores these rows
+        anyway)."""
+        idx = np.asarray(vehicles, dtype=np.int64)
+        s = self.state
+        nmot = int(self.params[L.P_NMOT])
+        return {
+            "pid": s[L.S_D_ROLL:L.S_D_T + 1][:, idx],
+            "pwm": s[L.S_PWM:L.S_PWM + nmot][:, idx],
+            "omega": s[L.S_OMEGA:L.S_OMEGA + nmot][:, idx],
+            "wind": s[L.S_WIND_N:L.S_WIND_E + 1][:, idx],
+            "n_saturated": s[L.S_NSAT, idx],
+            "thrust": s[L.S_THRUST, idx],
+        }
+
+    def airframe(self) -> dict[str, Any]:
+        """For drawing the vehicle: motors `(n_motors, 3)` x forward [m], y right [m] in the body
+        FRD frame and spin (+1 clockwise seen from above); rotor_radius [m]; tether_attach [m]
+        below the centre."""
+        nmot = int(self.params[L.P_NMOT])
+        return {"motors": self.motors[:nmot, [L.M_X, L.M_Y, L.M_SPIN]].copy(),
+                "rotor_radius": float(self.params[L.P_ROTOR_R]),
+                "tether_attach": float(self.params[L.P_TETHER_DZ])}
+
+    def fan(self) -> dict[str, float]:
+        """Fan position north, east [m], centre azimuth and total sweep [rad], speed [m/s]."""
+        p = self.params
+        return {"n": float(p[L.P_FAN_N]), "e": float(p[L.P_FAN_E]), "azimuth": float(p[L.P_FAN_AZ0]),
+                "sweep": float(p[L.P_FAN_SWEEP]), "speed": float(p[L.P_FAN_SPEED])}
+
     def set_tether_length(self, vehicles: np.ndarray, length_m: float) -> None:
         self.state[L.S_TETHER_L, np.asarray(vehicles, dtype=np.int64)] = length_m
 
