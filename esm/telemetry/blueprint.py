@@ -1,0 +1,46 @@
+"""The default viewer layout: 3D scene and state log on the left; error plots per DoF, fitness,
+PID outputs, motor PWMs and tether tension on the right. Entity path filters only support a
+trailing `/**`, so every view lists the logged vehicles explicitly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun.blueprint as rrb
+
+DOFS = ("n", "e", "h", "roll", "pitch", "yaw")
+_UNITS = {"n": "m", "e": "m", "h": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
+
+
+def default_blueprint(vehicles: Sequence[int]) -> rrb.Blueprint:
+    vs = [int(v) for v in vehicles] or [0]
+    scene = rrb.Spatial3DView(
+        name="testbed", origin="/",
+        contents=["+ /world/**", *[f"+ /vehicle/{v}/**" for v in vs]],
+    )
+    errors = rrb.Grid(*[
+        rrb.TimeSeriesView(name=f"error {d} [{_UNITS[d]}]", origin="/",
+                           contents=[f"+ /vehicle/{v}/error/{d}" for v in vs])
+        for d in DOFS], grid_columns=2)
+    fitness = rrb.TimeSeriesView(name="fitness (accumulated)", origin="/",
+                                 contents=[f"+ /vehicle/{v}/fitness/total" for v in vs])
+    terms = rrb.TimeSeriesView(name="fitness terms per tick", origin="/",
+                               contents=[f"+ /vehicle/{vs[0]}/fitness/**", f"- /vehicle/{vs[0]}/fitness/total"])
+    pid = rrb.TimeSeriesView(name="PID outputs [PWM]", origin="/", contents=[f"+ /vehicle/{v}/pid/**" for v in vs])
+    pwm = rrb.TimeSeriesView(name="motor PWM", origin="/", contents=[f"+ /vehicle/{v}/pwm/**" for v in vs])
+    tension = rrb.TimeSeriesView(name="tether tension [N]", origin="/",
+                                 contents=[f"+ /vehicle/{v}/tether/tension" for v in vs])
+    log = rrb.TextLogView(name="states and attempts", origin="/",
+                          contents=[f"+ /vehicle/{v}/{leaf}" for v in vs for leaf in ("state", "attempt")])
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(scene, log, row_shares=[3, 1]),
+            rrb.Vertical(errors, rrb.Tabs(fitness, terms, pid, pwm, tension), row_shares=[3, 2]),
+            column_shares=[1, 1],
+        ),
+        rrb.TimePanel(timeline="sim_time", expanded=True),
+        rrb.SelectionPanel(expanded=False),
+        rrb.BlueprintPanel(expanded=False),
+        auto_views=False,
+    )

@@ -1,0 +1,55 @@
+"""Which vehicles of a batch are logged: `--log all | best | sample:K` (no Rerun import).
+
+- `sample:K` (the default, K = 1): the first K vehicles of the batch. Cheap and live.
+- `all`: every vehicle (costs about linearly in the batch size; see docs/telemetry.md).
+- `best`: which vehicle was best is only known at the end of a batch, so for now it records
+  every vehicle like `all`; the run store (issue 5, part 2) will replay the best trial instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from esm.errors import EsmError
+
+
+class LogMode(Enum):
+    SAMPLE = "sample"
+    ALL = "all"
+    BEST = "best"
+
+
+@dataclass(frozen=True)
+class LogPolicy:
+    mode: LogMode = LogMode.SAMPLE
+    k: int = 1
+
+    @classmethod
+    def parse(cls, text: str) -> LogPolicy:
+        """`all`, `best`, `sample` or `sample:K` (K >= 1); anything else raises EsmError."""
+        word, _, arg = text.strip().partition(":")
+        try:
+            mode = LogMode(word)
+        except ValueError:
+            raise EsmError(f"--log: unknown policy '{text}'; expected all, best or sample:K (e.g. sample:3)") from None
+        if mode is not LogMode.SAMPLE:
+            if arg:
+                raise EsmError(f"--log: '{word}' takes no argument, got '{text}'")
+            return cls(mode, 0)
+        if not arg:
+            return cls(mode, 1)
+        if not arg.isdigit() or int(arg) < 1:
+            raise EsmError(f"--log: sample:K needs a whole number K >= 1, got '{arg}'")
+        return cls(mode, int(arg))
+
+    def vehicles(self, batch: int) -> np.ndarray:
+        """The logged vehicles `(K,) int64` of a batch of `batch`."""
+        if self.mode is LogMode.SAMPLE:
+            return np.arange(min(self.k, batch), dtype=np.int64)
+        return np.arange(batch, dtype=np.int64)
+
+    def __str__(self) -> str:
+        return f"sample:{self.k}" if self.mode is LogMode.SAMPLE else self.mode.value

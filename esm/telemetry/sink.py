@@ -1,0 +1,289 @@
+"""`RerunSink`: an engine `Observer` that logs flights to an explicit `rr.RecordingStream`.
+
+Lifecycle (the engine calls these; see `esm.engine.observer`):
+  on_start   static scene (`world/...`) and each logged vehicle's airframe, once per sink;
+  on_samples chunks of T >= 1 ticks are appended to in-memory buffers; every `flush_s` of sim
+             time (and at the end) they go out as columns (`send_columns`), one call per entity,
+             so the cost per tick is a few array copies however many ticks a chunk holds;
+  on_enter   a TextLog entry at `vehicle/<v>/state`, and at `vehicle/<v>/attempt` when the
+             transition ended an attempt (outcome and the criterion or error that ended it);
+  on_finish  flush; a summary line per vehicle.
+Timelines: `sim_time` (the engine clock), and the sequences `trial` and `generation` set by the
+caller with `set_trial` (default: trial = vehicle index, generation 0).
+
+Entity paths (v = vehicle index in the batch; units SI, angles in radians, PWM in PWM units):
+  vehicle/v/body                 Transform3D pose (truth if the rig keeps it, else the estimate)
+  vehicle/v/body/{arms,rotors,hub,nose}  static airframe
+  vehicle/v/position/{true,estimate}, vehicle/v/setpoint (rate limited), vehicle/v/target
+  vehicle/v/trail                last `trail_s` of the true path;  vehicle/v/wind  fan wind arrow
+  vehicle/v/tether/line, vehicle/v/tether/tension [N]
+  vehicle/v/error/{n,e,h,roll,pitch,yaw}   setpoint - estimate (= the engine's err_* signals;
+                                 roll/pitch against the position loop's roll_sp/pitch_sp)
+  vehicle/v/pid/{roll,pitch,yaw,thrust}    PID outputs delta_phi .. delta_T [PWM]
+  vehicle/v/pwm/m1..mM           motor commands [PWM]
+  vehicle/v/fitness/total        accumulated fitness of the attempt (the rig's number)
+  vehicle/v/fitness/{f_p,f_h,f_psi,f_a,f_vh,f_vv,f_omega,f_l,cycle}  Appendix A terms per tick
+                                 while scoring, recomputed from the logged signals
+  vehicle/v/state, vehicle/v/attempt   TextLog
+Rig extras (PID, PWM, saturation) come from `rig.telemetry(vehicles)` when the rig has it
+(`SimRig`); they describe the last tick of a chunk, so with T > 1 they are logged at its end.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from esm.fitness.appendix_a import components_np
+from esm.signals import INDEX
+from esm.telemetry import scene
+from esm.telemetry.frames import body_z, enu, quat_enu
+
+_I = INDEX
+ERRORS = (("n", "err_n"), ("e", "err_e"), ("h", "err_h"), ("yaw", "err_yaw"))
+PID = ("roll", "pitch", "yaw", "thrust")
+FITNESS_TERMS = ("f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l")
+_TRUTH = {"n": 0, "e": 1, "h": 2, "roll": 6, "pitch": 7, "yaw": 8}  # esm.rigs.sim.layout T_*
+_LEVEL = {"completed": "INFO", "terminated": "WARN", "erroneous": "ERROR", "unfinished": "WARN"}
+
+
+class RerunSink:
+    """Logs the vehicles `vehicles` of a batch to `stream` (see the module docstring).
+
+    scene_hz: rate of the 3D data (pose, points, tether, wind) [Hz]; scalars are logged every tick.
+    flush_s: sim time buffered before the columns are sent [s]. trail_s: trail length [s].
+    """
+
+    def __init__(self, stream: rr.RecordingStream, vehicles: Sequence[int] | np.ndarray = (0,), *,
+                 scene_hz: float = 50.0, flush_s: float = 1.0, trail_s: float = 10.0):
+        self.stream = stream
+        self.vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1)
+        self.scene_hz = float(scene_hz)
+        self.flush_s = float(flush_s)
+        self.trail_s = float(trail_s)
+        self._trial = self.vehicles.copy()
+        self._generation = 0
+        self._scene_logged: set[str] = set()
+        self._attempts_seen: dict[int, int] = {}  # attempts already reported, per vehicle
+        self._reset_buffers()
+
+    # -- caller API ----------------------------------------------------------------------------
+
+    def set_trial(self, trial_id: int | Sequence[int], generation: int) -> None:
+        """Values of the `trial` and `generation` timelines for what is logged next: one trial id
+        for every logged vehicle, or one per logged vehicle (same order as `vehicles`)."""
+        ids = np.broadcast_to(np.asarray(trial_id, dtype=np.int64), self.vehicles.shape)
+        self._trial = ids.copy()
+        self._generation = int(generation)
+
+    # -- observer protocol ---------------------------------------------------------------------
+
+    def on_start(self, engine: Any) -> None:
+        self._dt_s = engine.dt_s
+        self._scene_every = max(1, round(1.0 / (self.scene_hz * engine.dt_s)))
+        self._trail_ticks = max(2, round(self.trail_s / engine.dt_s))
+        self._reset_buffers()
+        self._limits = np.array(list(engine.loaded.mission.fitness.model_dump().values()), dtype=np.float64)
+        tether = engine.loaded.mission.tethers[engine.stage.tether]
+        self._attach_m = tether.attach_below_centre
+        self._prev_sp = np.array(engine.values[_I["n_sp"]:_I["yaw_sp"] + 1][:, self.vehicles]).T  # (K, 4)
+        key = f"{engine.stage.name}"
+        if key not in self._scene_logged:
+            scene.log_scene(self.stream, engine)
+            airframe = engine.rig.airframe() if hasattr(engine.rig, "airframe") else None
+            for v in self.vehicles:
+                scene.log_airframe(self.stream, f"vehicle/{v}/body", airframe)
+                self._log_styles(int(v), airframe)
+            self._scene_logged.add(key)
+
+    def on_samples(self, engine: Any, t_s: np.ndarray, values: np.ndarray, truth: np.ndarray | None) -> None:
+        self._t.append(np.array(t_s, dtype=np.float64))
+        self._v.append(np.array(values, dtype=np.float64))
+        if truth is not None:
+            self._truth.append(np.array(truth, dtype=np.float64))
+        self._target.append(np.repeat(engine.target[:, self.vehicles].T[None], len(t_s), axis=0))
+        tele = engine.rig.telemetry(self.vehicles) if hasattr(engine.rig, "telemetry") else None
+        if tele is not None:
+            self._extra_t.append(float(t_s[-1]))
+            self._extra.append(tele)
+        self._buffered_s += len(t_s) * self._dt_s
+        if self._buffered_s >= self.flush_s:
+            self.flush()
+
+    def on_enter(self, engine: Any, vehicle: int, path: str, t_s: float) -> None:
+        k = self._column(vehicle)
+        if k is None:
+            return
+        attempts = engine.records[vehicle].attempts
+        seen = self._attempts_seen.get(vehicle, 0)
+        for n, attempt in enumerate(attempts[seen:], start=seen + 1):
+            if attempt.outcome is not None:
+                outcome = attempt.outcome.value
+                text = f"attempt {n}: {attempt.describe()}, fitness {attempt.fitness:.1f}"
+                self._text(vehicle, k, "attempt", t_s, text, _LEVEL.get(outcome, "INFO"))
+                self._attempts_seen[vehicle] = n
+        self._text(vehicle, k, "state", t_s, path, "INFO")
+
+    def on_finish(self, engine: Any) -> None:
+        self.flush()
+        for k, v in enumerate(self.vehicles):
+            rec = engine.records[v]
+            for n, attempt in enumerate(rec.attempts[self._attempts_seen.get(int(v), 0):],
+                                        start=self._attempts_seen.get(int(v), 0) + 1):
+                self._text(int(v), k, "attempt", engine.clock.now_s,
+                           f"attempt {n}: {attempt.describe()}, fitness {attempt.fitness:.1f}",
+                           _LEVEL.get(attempt.outcome.value if attempt.outcome else "unfinished", "INFO"))
+            self._text(int(v), k, "state", engine.clock.now_s, f"ended in {rec.final_state}", "INFO")
+        self._attempts_seen = {}  # records belong to one engine; the initial state is entered before on_start
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _reset_buffers(self) -> None:
+        self._t: list[np.ndarray] = []
+        self._v: list[np.ndarray] = []
+        self._truth: list[np.ndarray] = []
+        self._target: list[np.ndarray] = []
+        self._extra_t: list[float] = []
+        self._extra: list[dict[str, np.ndarray]] = []
+        self._buffered_s = 0.0
+        self._trail: dict[int, tuple[np.ndarray, int]] = {}
+
+    def _column(self, vehicle: int) -> int | None:
+        hit = np.flatnonzero(self.vehicles == vehicle)
+        return int(hit[0]) if len(hit) else None
+
+    def _indexes(self, k: int, t_s: np.ndarray) -> list[rr.TimeColumn]:
+        n = len(t_s)
+        return [rr.TimeColumn("sim_time", duration=t_s),
+                rr.TimeColumn("trial", sequence=np.full(n, self._trial[k])),
+                rr.TimeColumn("generation", sequence=np.full(n, self._generation))]
+
+    def _text(self, vehicle: int, k: int, leaf: str, t_s: float, text: str, level: str) -> None:
+        self.stream.send_columns(f"vehicle/{vehicle}/{leaf}", indexes=self._indexes(k, np.array([t_s])),
+                                 columns=rr.TextLog.columns(text=[text], level=[level]))
+
+    def _scalar(self, path: str, idx: list[rr.TimeColumn], x: np.ndarray) -> None:
+        self.stream.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=np.ascontiguousarray(x)))
+
+    def _log_styles(self, v: int, airframe: dict[str, Any] | None) -> None:
+        log = self.stream.log
+        for name, colour in zip(("n", "e", "h", "roll", "pitch", "yaw"),
+                                ((230, 60, 60), (60, 160, 60), (60, 90, 230), (200, 120, 0), (150, 60, 200),
+                                 (0, 160, 170)), strict=True):
+            log(f"vehicle/{v}/error/{name}", rr.SeriesLines(colors=[colour], names=[f"{name} error"]), static=True)
+        for name in PID:
+            log(f"vehicle/{v}/pid/{name}", rr.SeriesLines(names=[f"delta {name}"]), static=True)
+        n_mot = len(airframe["motors"]) if airframe is not None else 0
+        for m in range(n_mot):
+            log(f"vehicle/{v}/pwm/m{m + 1}", rr.SeriesLines(names=[f"motor {m + 1}"]), static=True)
+        log(f"vehicle/{v}/fitness/total", rr.SeriesLines(colors=[(0, 0, 0)], names=["accumulated"], widths=[2.0]),
+            static=True)
+
+    def flush(self) -> None:
+        """Send the buffered samples (called every `flush_s` and at the end)."""
+        if not self._t:
+            return
+        t = np.concatenate(self._t)
+        v = np.concatenate(self._v)  # (T, N_SIGNALS, K)
+        truth = np.concatenate(self._truth) if len(self._truth) == len(self._t) else None
+        target = np.concatenate(self._target)  # (T, K, 4)
+        extra_t, extra = np.array(self._extra_t), self._extra
+        keep_trail = self._trail
+        self._reset_buffers()
+        self._trail = keep_trail
+        ticks = np.rint(t / self._dt_s).astype(np.int64)
+        scene_rows = np.flatnonzero(ticks % self._scene_every == 0)
+        for k, veh in enumerate(self.vehicles.tolist()):
+            self._flush_vehicle(k, veh, t, v[:, :, k], None if truth is None else truth[:, :, k], target[:, k],
+                                scene_rows, extra_t, [{key: a[..., k] for key, a in e.items()} for e in extra])
+
+    def _flush_vehicle(self, k: int, veh: int, t: np.ndarray, v: np.ndarray, truth: np.ndarray | None,
+                       target: np.ndarray, rows: np.ndarray, extra_t: np.ndarray, extra: list[dict]) -> None:
+        p = f"vehicle/{veh}"
+        idx = self._indexes(k, t)
+        for name, row in ERRORS:
+            self._scalar(f"{p}/error/{name}", idx, v[:, _I[row]])
+        self._scalar(f"{p}/error/roll", idx, v[:, _I["roll_sp"]] - v[:, _I["roll"]])
+        self._scalar(f"{p}/error/pitch", idx, v[:, _I["pitch_sp"]] - v[:, _I["pitch"]])
+        self._scalar(f"{p}/tether/tension", idx, v[:, _I["tether_tension"]])
+        self._scalar(f"{p}/fitness/total", idx, v[:, _I["fitness"]])
+        self._flush_fitness(k, p, t, v, extra_t, extra)
+        if extra:
+            eidx = self._indexes(k, extra_t)
+            pid = np.stack([e["pid"] for e in extra])  # (E, 4)
+            pwm = np.stack([e["pwm"] for e in extra])  # (E, M)
+            for j, name in enumerate(PID):
+                self._scalar(f"{p}/pid/{name}", eidx, pid[:, j])
+            for m in range(pwm.shape[1]):
+                self._scalar(f"{p}/pwm/m{m + 1}", eidx, pwm[:, m])
+        if not len(rows):
+            return
+        self._flush_scene(k, p, t[rows], v[rows], None if truth is None else truth[rows], target[rows],
+                          extra_t, extra)
+
+    def _flush_fitness(self, k: int, p: str, t: np.ndarray, v: np.ndarray, extra_t: np.ndarray,
+                       extra: list[dict]) -> None:
+        sp = v[:, _I["n_sp"]:_I["yaw_sp"] + 1]  # (T, 4)
+        prev = np.vstack([self._prev_sp[k][None], sp[:-1]])  # the setpoint the rig flew this tick
+        self._prev_sp[k] = sp[-1]
+        scoring = np.flatnonzero(v[:, _I["scoring"]] > 0.5)
+        if not len(scoring):
+            return
+        nsat = np.zeros(len(t))
+        if extra:  # per tick when chunks are single ticks; otherwise the chunk's last value
+            pos = np.searchsorted(extra_t, t)
+            nsat = np.array([e["n_saturated"] for e in extra], dtype=np.float64)[np.minimum(pos, len(extra) - 1)]
+        s, q = v[scoring], prev[scoring]
+        parts = components_np(
+            q[:, 0] - s[:, _I["n"]], q[:, 1] - s[:, _I["e"]], q[:, 2] - s[:, _I["h"]], q[:, 3] - s[:, _I["yaw"]],
+            s[:, _I["roll_sp"]] - s[:, _I["roll"]], s[:, _I["pitch_sp"]] - s[:, _I["pitch"]],
+            s[:, _I["vn"]], s[:, _I["ve"]], s[:, _I["vv"]], s[:, _I["p"]], s[:, _I["q"]], nsat[scoring],
+            limits=self._limits)
+        idx = self._indexes(k, t[scoring])
+        for name in FITNESS_TERMS:
+            self._scalar(f"{p}/fitness/{name}", idx, parts[name])
+        self._scalar(f"{p}/fitness/cycle", idx, sum(parts.values()))
+
+    def _flush_scene(self, k: int, p: str, t: np.ndarray, v: np.ndarray, truth: np.ndarray | None,
+                     target: np.ndarray, extra_t: np.ndarray, extra: list[dict]) -> None:
+        send = self.stream.send_columns
+        idx = self._indexes(k, t)
+        src, cols = (truth, _TRUTH) if truth is not None else (v, {n: _I[n] for n in _TRUTH})
+        pos = enu(src[:, cols["n"]], src[:, cols["e"]], src[:, cols["h"]])
+        quat = quat_enu(src[:, cols["roll"]], src[:, cols["pitch"]], src[:, cols["yaw"]])
+        send(f"{p}/body", idx, rr.Transform3D.columns(translation=pos, quaternion=quat))
+        est = enu(v[:, _I["n"]], v[:, _I["e"]], v[:, _I["h"]])
+        sp = enu(v[:, _I["n_sp"]], v[:, _I["e_sp"]], v[:, _I["h_sp"]])
+        tgt = enu(target[:, 0], target[:, 1], target[:, 2])
+        send(f"{p}/position/estimate", idx, rr.Points3D.columns(positions=est))
+        if truth is not None:
+            send(f"{p}/position/true", idx, rr.Points3D.columns(positions=pos))
+        send(f"{p}/setpoint", idx, rr.Points3D.columns(positions=sp))
+        send(f"{p}/target", idx, rr.Points3D.columns(positions=tgt))
+        # tether: anchor -> attachment point (attach_below_centre along the body's down axis)
+        attach = pos - self._attach_m * body_z(quat)
+        tension = v[:, _I["tether_tension"]]
+        strips = np.stack([np.zeros_like(attach), attach], axis=1)  # (R, 2, 3)
+        colours = np.where(tension[:, None] > 1e-6, [[230, 40, 40]], [[120, 120, 120]]).astype(np.uint8)
+        send(f"{p}/tether/line", idx, rr.LineStrips3D.columns(strips=list(strips), colors=colours).partition([1] * len(t)))
+        if truth is not None:
+            wind = np.stack([truth[:, 14], truth[:, 13], np.zeros(len(t))], -1)  # T_WIND_E, T_WIND_N
+            send(f"{p}/wind", idx, rr.Arrows3D.columns(origins=pos, vectors=0.05 * wind))
+        # trail: the last trail_s of the drawn position at 10 Hz, sent at 5 Hz
+        hist, count = self._trail.get(k, (np.zeros((0, 3)), 0))
+        keep = max(2, self._trail_ticks // self._scene_every)
+        step = max(1, round(self.scene_hz / 10.0))
+        rows, strips_t = [], []
+        for j in range(len(t)):
+            hist = np.vstack([hist[-keep + 1:], pos[j:j + 1]])
+            if count % (2 * step) == 0:
+                rows.append(j)
+                strips_t.append(hist[::-step][::-1].copy())
+            count += 1
+        self._trail[k] = (hist, count)
+        if rows:
+            send(f"{p}/trail", self._indexes(k, t[rows]),
+                 rr.LineStrips3D.columns(strips=strips_t).partition([1] * len(rows)))
