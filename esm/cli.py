@@ -59,6 +59,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="noise seed on a rig: vehicle v gets seed S+v")
     r.add_argument("--realtime", action="store_true", help="pace ticks at the control rate (wall clock)")
     r.add_argument("--json", action="store_true", help="print the records as JSON")
+    r.add_argument("--viewer", action="store_true", help="stream the run live to a spawned Rerun viewer")
+    r.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording of the run")
+    r.add_argument("--serve", action="store_true",
+                   help="serve the Rerun web viewer on 127.0.0.1, print its URL, keep serving until Ctrl-C")
+    r.add_argument("--log", default="sample:1", metavar="POLICY",
+                   help="vehicles to log with --viewer/--save/--serve: all | best | sample:K (default sample:1)")
     r.set_defaults(func=_run)
     return p
 
@@ -127,9 +133,15 @@ def _run(args: argparse.Namespace) -> int:
     batch = args.batch or max(len(args.trajectory), 1)
     dt_s = 1.0 / loaded.mission.control_rate
     clock = RealTimeClock(dt_s) if args.realtime else SimClock(dt_s)
+    telemetry = None
+    if args.viewer or args.save or args.serve:
+        from esm.telemetry.cli import Telemetry
+
+        telemetry = Telemetry.open(args, batch, loaded)
+    observers = telemetry.observers if telemetry else ()
     wall0 = time.perf_counter()
     if args.dry_run:
-        records = run_batch(loaded, rig, batch, stage=stage, clock=clock)
+        records = run_batch(loaded, rig, batch, stage=stage, clock=clock, observers=observers)
     else:
         import numpy as np
 
@@ -137,7 +149,7 @@ def _run(args: argparse.Namespace) -> int:
             raise EsmError(f"--batch: expected at least 1, got {batch}")
         gains = np.tile(_gains(args.gains), (batch, 1))
         records = run_batch(loaded, rig, batch, stage=stage, clock=clock, gains=gains,
-                            seeds=[args.seed + v for v in range(batch)])
+                            seeds=[args.seed + v for v in range(batch)], observers=observers)
     wall_s = time.perf_counter() - wall0
     if args.json:
         print(json.dumps([_record_json(r) for r in records], indent=2))
@@ -154,6 +166,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{len(records)} vehicle(s), {clock.ticks} ticks, {wall_s:.2f} s wall", file=sys.stderr)
     if isinstance(clock, RealTimeClock):
         print(json.dumps(clock.stats()), file=sys.stderr)
+    if telemetry:
+        telemetry.close()
     return EXIT_OK
 
 

@@ -25,10 +25,10 @@ def default_blueprint(vehicles: Sequence[int]) -> rrb.Blueprint:
         for d in DOFS], grid_columns=2)
     fitness = rrb.TimeSeriesView(name="fitness (accumulated)", origin="/",
                                  contents=[f"+ /vehicle/{v}/fitness/total" for v in vs])
-    terms = rrb.TimeSeriesView(name="fitness terms per tick", origin="/",
-                               contents=[f"+ /vehicle/{vs[0]}/fitness/**", f"- /vehicle/{vs[0]}/fitness/total"])
-    pid = rrb.TimeSeriesView(name="PID outputs [PWM]", origin="/", contents=[f"+ /vehicle/{v}/pid/**" for v in vs])
-    pwm = rrb.TimeSeriesView(name="motor PWM", origin="/", contents=[f"+ /vehicle/{v}/pwm/**" for v in vs])
+    terms = rrb.TimeSeriesView(name=f"fitness terms per tick (vehicle {vs[0]})", origin="/",
+                               contents=[f"+ /vehicle/{vs[0]}/fitness/terms"])
+    pid = rrb.TimeSeriesView(name="PID outputs [PWM]", origin="/", contents=[f"+ /vehicle/{v}/pid" for v in vs])
+    pwm = rrb.TimeSeriesView(name="motor PWM", origin="/", contents=[f"+ /vehicle/{v}/pwm" for v in vs])
     tension = rrb.TimeSeriesView(name="tether tension [N]", origin="/",
                                  contents=[f"+ /vehicle/{v}/tether/tension" for v in vs])
     log = rrb.TextLogView(name="states and attempts", origin="/",

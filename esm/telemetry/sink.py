@@ -19,11 +19,12 @@ Entity paths (v = vehicle index in the batch; units SI, angles in radians, PWM i
   vehicle/v/tether/line, vehicle/v/tether/tension [N]
   vehicle/v/error/{n,e,h,roll,pitch,yaw}   setpoint - estimate (= the engine's err_* signals;
                                  roll/pitch against the position loop's roll_sp/pitch_sp)
-  vehicle/v/pid/{roll,pitch,yaw,thrust}    PID outputs delta_phi .. delta_T [PWM]
-  vehicle/v/pwm/m1..mM           motor commands [PWM]
+  vehicle/v/pid                  4 series: PID outputs delta_phi, delta_theta, delta_psi, delta_T [PWM]
+  vehicle/v/pwm                  M series: motor commands [PWM]
   vehicle/v/fitness/total        accumulated fitness of the attempt (the rig's number)
-  vehicle/v/fitness/{f_p,f_h,f_psi,f_a,f_vh,f_vv,f_omega,f_l,cycle}  Appendix A terms per tick
-                                 while scoring, recomputed from the logged signals
+  vehicle/v/fitness/terms        9 series: Appendix A f_p f_h f_psi f_a f_vh f_vv f_omega f_l and
+                                 their sum f_cycle, per tick while scoring, recomputed from the
+                                 logged signals (the sum matches the rig's per-tick increment)
   vehicle/v/state, vehicle/v/attempt   TextLog
 Rig extras (PID, PWM, saturation) come from `rig.telemetry(vehicles)` when the rig has it
 (`SimRig`); they describe the last tick of a chunk, so with T > 1 they are logged at its end.
@@ -31,6 +32,7 @@ Rig extras (PID, PWM, saturation) come from `rig.telemetry(vehicles)` when the r
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -54,19 +56,24 @@ class RerunSink:
     """Logs the vehicles `vehicles` of a batch to `stream` (see the module docstring).
 
     scene_hz: rate of the 3D data (pose, points, tether, wind) [Hz]; scalars are logged every tick.
-    flush_s: sim time buffered before the columns are sent [s]. trail_s: trail length [s].
+    flush_s / flush_wall_s: the columns are sent when this much sim time is buffered or this much
+    wall time has passed since the last send (live viewing of real-time runs) [s].
+    trail_s: trail length [s].
     """
 
     def __init__(self, stream: rr.RecordingStream, vehicles: Sequence[int] | np.ndarray = (0,), *,
-                 scene_hz: float = 50.0, flush_s: float = 1.0, trail_s: float = 10.0):
+                 scene_hz: float = 50.0, flush_s: float = 5.0, flush_wall_s: float = 0.5, trail_s: float = 10.0):
         self.stream = stream
         self.vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1)
         self.scene_hz = float(scene_hz)
         self.flush_s = float(flush_s)
+        self.flush_wall_s = float(flush_wall_s)
+        self._last_flush = time.perf_counter()
         self.trail_s = float(trail_s)
         self._trial = self.vehicles.copy()
         self._generation = 0
         self._scene_logged: set[str] = set()
+        self._telemetry: Any = None  # rig.telemetry, bound in on_start
         self._attempts_seen: dict[int, int] = {}  # attempts already reported, per vehicle
         self._reset_buffers()
 
@@ -83,6 +90,7 @@ class RerunSink:
 
     def on_start(self, engine: Any) -> None:
         self._dt_s = engine.dt_s
+        self._telemetry = getattr(engine.rig, "telemetry", None)
         self._scene_every = max(1, round(1.0 / (self.scene_hz * engine.dt_s)))
         self._trail_ticks = max(2, round(self.trail_s / engine.dt_s))
         self._reset_buffers()
@@ -100,17 +108,17 @@ class RerunSink:
             self._scene_logged.add(key)
 
     def on_samples(self, engine: Any, t_s: np.ndarray, values: np.ndarray, truth: np.ndarray | None) -> None:
-        self._t.append(np.array(t_s, dtype=np.float64))
-        self._v.append(np.array(values, dtype=np.float64))
+        self._t.append(np.asarray(t_s, dtype=np.float64).copy())
+        self._v.append(values.copy())
         if truth is not None:
-            self._truth.append(np.array(truth, dtype=np.float64))
-        self._target.append(np.repeat(engine.target[:, self.vehicles].T[None], len(t_s), axis=0))
-        tele = engine.rig.telemetry(self.vehicles) if hasattr(engine.rig, "telemetry") else None
-        if tele is not None:
+            self._truth.append(truth.copy())
+        self._target.append(engine.target[:, self.vehicles].T[None])  # (1, K, 4); chunks share one target
+        if self._telemetry is not None:
+            tele = self._telemetry(self.vehicles)
             self._extra_t.append(float(t_s[-1]))
             self._extra.append(tele)
         self._buffered_s += len(t_s) * self._dt_s
-        if self._buffered_s >= self.flush_s:
+        if self._buffered_s >= self.flush_s or time.perf_counter() - self._last_flush >= self.flush_wall_s:
             self.flush()
 
     def on_enter(self, engine: Any, vehicle: int, path: str, t_s: float) -> None:
@@ -157,7 +165,8 @@ class RerunSink:
 
     def _indexes(self, k: int, t_s: np.ndarray) -> list[rr.TimeColumn]:
         n = len(t_s)
-        return [rr.TimeColumn("sim_time", duration=t_s),
+        ns = np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+        return [rr.TimeColumn("sim_time", duration=ns),  # rounded: 4.1 s, not 4.099999999
                 rr.TimeColumn("trial", sequence=np.full(n, self._trial[k])),
                 rr.TimeColumn("generation", sequence=np.full(n, self._generation))]
 
@@ -166,7 +175,12 @@ class RerunSink:
                                  columns=rr.TextLog.columns(text=[text], level=[level]))
 
     def _scalar(self, path: str, idx: list[rr.TimeColumn], x: np.ndarray) -> None:
-        self.stream.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=np.ascontiguousarray(x)))
+        """x: (T,) one series, or (T, M) M series in one entity."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        cols = rr.Scalars.columns(scalars=x)
+        if x.ndim == 2:
+            cols = cols.partition(np.full(len(x), x.shape[1], np.int64))
+        self.stream.send_columns(path, indexes=idx, columns=cols)
 
     def _log_styles(self, v: int, airframe: dict[str, Any] | None) -> None:
         log = self.stream.log
@@ -174,34 +188,36 @@ class RerunSink:
                                 ((230, 60, 60), (60, 160, 60), (60, 90, 230), (200, 120, 0), (150, 60, 200),
                                  (0, 160, 170)), strict=True):
             log(f"vehicle/{v}/error/{name}", rr.SeriesLines(colors=[colour], names=[f"{name} error"]), static=True)
-        for name in PID:
-            log(f"vehicle/{v}/pid/{name}", rr.SeriesLines(names=[f"delta {name}"]), static=True)
+        log(f"vehicle/{v}/pid", rr.SeriesLines(names=[f"delta {name}" for name in PID]), static=True)
         n_mot = len(airframe["motors"]) if airframe is not None else 0
-        for m in range(n_mot):
-            log(f"vehicle/{v}/pwm/m{m + 1}", rr.SeriesLines(names=[f"motor {m + 1}"]), static=True)
+        log(f"vehicle/{v}/pwm", rr.SeriesLines(names=[f"motor {m + 1}" for m in range(n_mot)]), static=True)
+        log(f"vehicle/{v}/fitness/terms", rr.SeriesLines(names=[*FITNESS_TERMS, "cycle"]), static=True)
         log(f"vehicle/{v}/fitness/total", rr.SeriesLines(colors=[(0, 0, 0)], names=["accumulated"], widths=[2.0]),
             static=True)
 
     def flush(self) -> None:
         """Send the buffered samples (called every `flush_s` and at the end)."""
+        self._last_flush = time.perf_counter()
         if not self._t:
             return
         t = np.concatenate(self._t)
         v = np.concatenate(self._v)  # (T, N_SIGNALS, K)
         truth = np.concatenate(self._truth) if len(self._truth) == len(self._t) else None
-        target = np.concatenate(self._target)  # (T, K, 4)
+        lens = [len(c) for c in self._t]
+        target = np.repeat(np.concatenate(self._target), lens, axis=0)  # (T, K, 4)
         extra_t, extra = np.array(self._extra_t), self._extra
         keep_trail = self._trail
         self._reset_buffers()
         self._trail = keep_trail
         ticks = np.rint(t / self._dt_s).astype(np.int64)
         scene_rows = np.flatnonzero(ticks % self._scene_every == 0)
+        stacked = {key: np.stack([e[key] for e in extra]) for key in extra[0]} if extra else {}  # (E, ..., K)
         for k, veh in enumerate(self.vehicles.tolist()):
             self._flush_vehicle(k, veh, t, v[:, :, k], None if truth is None else truth[:, :, k], target[:, k],
-                                scene_rows, extra_t, [{key: a[..., k] for key, a in e.items()} for e in extra])
+                                scene_rows, extra_t, {key: a[..., k] for key, a in stacked.items()})
 
     def _flush_vehicle(self, k: int, veh: int, t: np.ndarray, v: np.ndarray, truth: np.ndarray | None,
-                       target: np.ndarray, rows: np.ndarray, extra_t: np.ndarray, extra: list[dict]) -> None:
+                       target: np.ndarray, rows: np.ndarray, extra_t: np.ndarray, extra: dict) -> None:
         p = f"vehicle/{veh}"
         idx = self._indexes(k, t)
         for name, row in ERRORS:
@@ -213,19 +229,14 @@ class RerunSink:
         self._flush_fitness(k, p, t, v, extra_t, extra)
         if extra:
             eidx = self._indexes(k, extra_t)
-            pid = np.stack([e["pid"] for e in extra])  # (E, 4)
-            pwm = np.stack([e["pwm"] for e in extra])  # (E, M)
-            for j, name in enumerate(PID):
-                self._scalar(f"{p}/pid/{name}", eidx, pid[:, j])
-            for m in range(pwm.shape[1]):
-                self._scalar(f"{p}/pwm/m{m + 1}", eidx, pwm[:, m])
+            self._scalar(f"{p}/pid", eidx, extra["pid"])  # (E, 4)
+            self._scalar(f"{p}/pwm", eidx, extra["pwm"])  # (E, M)
         if not len(rows):
             return
-        self._flush_scene(k, p, t[rows], v[rows], None if truth is None else truth[rows], target[rows],
-                          extra_t, extra)
+        self._flush_scene(k, p, t[rows], v[rows], None if truth is None else truth[rows], target[rows])
 
     def _flush_fitness(self, k: int, p: str, t: np.ndarray, v: np.ndarray, extra_t: np.ndarray,
-                       extra: list[dict]) -> None:
+                       extra: dict) -> None:
         sp = v[:, _I["n_sp"]:_I["yaw_sp"] + 1]  # (T, 4)
         prev = np.vstack([self._prev_sp[k][None], sp[:-1]])  # the setpoint the rig flew this tick
         self._prev_sp[k] = sp[-1]
@@ -235,20 +246,19 @@ class RerunSink:
         nsat = np.zeros(len(t))
         if extra:  # per tick when chunks are single ticks; otherwise the chunk's last value
             pos = np.searchsorted(extra_t, t)
-            nsat = np.array([e["n_saturated"] for e in extra], dtype=np.float64)[np.minimum(pos, len(extra) - 1)]
+            nsat = extra["n_saturated"][np.minimum(pos, len(extra_t) - 1)]
         s, q = v[scoring], prev[scoring]
         parts = components_np(
             q[:, 0] - s[:, _I["n"]], q[:, 1] - s[:, _I["e"]], q[:, 2] - s[:, _I["h"]], q[:, 3] - s[:, _I["yaw"]],
             s[:, _I["roll_sp"]] - s[:, _I["roll"]], s[:, _I["pitch_sp"]] - s[:, _I["pitch"]],
             s[:, _I["vn"]], s[:, _I["ve"]], s[:, _I["vv"]], s[:, _I["p"]], s[:, _I["q"]], nsat[scoring],
             limits=self._limits)
-        idx = self._indexes(k, t[scoring])
-        for name in FITNESS_TERMS:
-            self._scalar(f"{p}/fitness/{name}", idx, parts[name])
-        self._scalar(f"{p}/fitness/cycle", idx, sum(parts.values()))
+        terms = np.stack([parts[name] for name in FITNESS_TERMS], axis=-1)
+        self._scalar(f"{p}/fitness/terms", self._indexes(k, t[scoring]),
+                     np.hstack([terms, terms.sum(axis=1, keepdims=True)]))
 
     def _flush_scene(self, k: int, p: str, t: np.ndarray, v: np.ndarray, truth: np.ndarray | None,
-                     target: np.ndarray, extra_t: np.ndarray, extra: list[dict]) -> None:
+                     target: np.ndarray) -> None:
         send = self.stream.send_columns
         idx = self._indexes(k, t)
         src, cols = (truth, _TRUTH) if truth is not None else (v, {n: _I[n] for n in _TRUTH})
@@ -268,7 +278,8 @@ class RerunSink:
         tension = v[:, _I["tether_tension"]]
         strips = np.stack([np.zeros_like(attach), attach], axis=1)  # (R, 2, 3)
         colours = np.where(tension[:, None] > 1e-6, [[230, 40, 40]], [[120, 120, 120]]).astype(np.uint8)
-        send(f"{p}/tether/line", idx, rr.LineStrips3D.columns(strips=list(strips), colors=colours).partition([1] * len(t)))
+        line = rr.LineStrips3D.columns(strips=strips, colors=colours).partition(np.ones(len(t), np.int64))
+        send(f"{p}/tether/line", idx, line)
         if truth is not None:
             wind = np.stack([truth[:, 14], truth[:, 13], np.zeros(len(t))], -1)  # T_WIND_E, T_WIND_N
             send(f"{p}/wind", idx, rr.Arrows3D.columns(origins=pos, vectors=0.05 * wind))
@@ -276,14 +287,11 @@ class RerunSink:
         hist, count = self._trail.get(k, (np.zeros((0, 3)), 0))
         keep = max(2, self._trail_ticks // self._scene_every)
         step = max(1, round(self.scene_hz / 10.0))
-        rows, strips_t = [], []
-        for j in range(len(t)):
-            hist = np.vstack([hist[-keep + 1:], pos[j:j + 1]])
-            if count % (2 * step) == 0:
-                rows.append(j)
-                strips_t.append(hist[::-step][::-1].copy())
-            count += 1
-        self._trail[k] = (hist, count)
-        if rows:
+        allpos = np.vstack([hist, pos])
+        rows = np.flatnonzero((count + np.arange(len(t))) % (2 * step) == 0)
+        ends = len(hist) + rows  # index of each emitted row in allpos
+        strips_t = [allpos[max(0, e - keep + 1):e + 1][::-1][::step][::-1] for e in ends]
+        self._trail[k] = (allpos[-keep:], count + len(t))
+        if len(rows):
             send(f"{p}/trail", self._indexes(k, t[rows]),
-                 rr.LineStrips3D.columns(strips=strips_t).partition([1] * len(rows)))
+                 rr.LineStrips3D.columns(strips=strips_t).partition(np.ones(len(rows), np.int64)))

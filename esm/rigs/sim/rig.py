@@ -74,6 +74,7 @@ class SimRig:
         self.batch = 0
         self._loaded = np.zeros(0, dtype=bool)
         self._all_loaded = False
+        self._telemetry_rows: dict[int, np.ndarray] = {}
 
     @classmethod
     def from_profile(cls, source: Any) -> SimRig:
@@ -168,19 +169,17 @@ class SimRig:
         pwm: (n_motors, K) motor commands after mixer and clamp [PWM] (pwm_min armed on the floor,
         0 disarmed); omega: (n_motors, K) motor speeds [rad/s]; wind: (2, K) wind at the vehicle
         north, east [m/s]; n_saturated: (K,) PID outputs at their limit (f_l of Appendix A);
-        thrust: (K,) [N]. The arrays are copies; the kernel is not slowed (it stores these rows
-        anyway)."""
-        idx = np.asarray(vehicles, dtype=np.int64)
-        s = self.state
+        thrust: (K,) [N]. Views of one fresh copy; the kernel only stores these rows, it never reads them."""
         nmot = int(self.params[L.P_NMOT])
-        return {
-            "pid": s[L.S_D_ROLL:L.S_D_T + 1][:, idx],
-            "pwm": s[L.S_PWM:L.S_PWM + nmot][:, idx],
-            "omega": s[L.S_OMEGA:L.S_OMEGA + nmot][:, idx],
-            "wind": s[L.S_WIND_N:L.S_WIND_E + 1][:, idx],
-            "n_saturated": s[L.S_NSAT, idx],
-            "thrust": s[L.S_THRUST, idx],
-        }
+        rows = self._telemetry_rows.get(nmot)
+        if rows is None:
+            rows = np.r_[L.S_D_ROLL:L.S_D_T + 1, L.S_PWM:L.S_PWM + nmot, L.S_OMEGA:L.S_OMEGA + nmot,
+                         L.S_WIND_N, L.S_WIND_E, L.S_NSAT, L.S_THRUST]
+            self._telemetry_rows[nmot] = rows
+        block = self.state[rows][:, np.asarray(vehicles, dtype=np.int64)]  # one gather, then views
+        a, b = 4 + nmot, 4 + 2 * nmot
+        return {"pid": block[:4], "pwm": block[4:a], "omega": block[a:b], "wind": block[b:b + 2],
+                "n_saturated": block[b + 2], "thrust": block[b + 3]}
 
     def airframe(self) -> dict[str, Any]:
         """For drawing the vehicle: motors `(n_motors, 3)` x forward [m], y right [m] in the body
