@@ -53,7 +53,7 @@ def test_error_scalars_equal_engine_signals(flight) -> None:
 
 
 def test_fitness_total_and_terms(flight) -> None:
-    _, rec, capture, record = flight
+    _, rec, _, record = flight
     t, total = scalar_series(rec, "/vehicle/0/fitness/total")
     assert total[-1] == pytest.approx(record.attempts[-1].fitness)
     tt, terms = scalar_series(rec, "/vehicle/0/fitness/terms")
