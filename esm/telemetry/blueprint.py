@@ -13,11 +13,16 @@ DOFS = ("n", "e", "h", "roll", "pitch", "yaw")
 _UNITS = {"n": "m", "e": "m", "h": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 
 
-def default_blueprint(vehicles: Sequence[int]) -> rrb.Blueprint:
+def default_blueprint(vehicles: Sequence[int], *, play_state: str = "following") -> rrb.Blueprint:
+    """`play_state`: "following" (the time cursor follows the newest data: live runs, and a saved
+    file opens at its end), "playing" or "paused"."""
     vs = [int(v) for v in vehicles] or [0]
     scene = rrb.Spatial3DView(
         name="testbed", origin="/",
         contents=["+ /world/**", *[f"+ /vehicle/{v}/**" for v in vs]],
+        # close to the tether envelope (the flight is within ~0.6 m of the anchor), from the south-east
+        eye_controls=rrb.EyeControls3D(position=[1.0, -1.3, 0.8], look_target=[0.0, 0.0, 0.15],
+                                       eye_up=[0.0, 0.0, 1.0]),
     )
     errors = rrb.Grid(*[
         rrb.TimeSeriesView(name=f"error {d} [{_UNITS[d]}]", origin="/",
@@ -39,7 +44,7 @@ def default_blueprint(vehicles: Sequence[int]) -> rrb.Blueprint:
             rrb.Vertical(errors, rrb.Tabs(fitness, terms, pid, pwm, tension), row_shares=[3, 2]),
             column_shares=[1, 1],
         ),
-        rrb.TimePanel(timeline="sim_time", expanded=True),
+        rrb.TimePanel(timeline="sim_time", expanded=True, play_state=play_state),
         rrb.SelectionPanel(expanded=False),
         rrb.BlueprintPanel(expanded=False),
         auto_views=False,

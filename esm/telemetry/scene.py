@@ -31,7 +31,8 @@ def log_scene(stream: rr.RecordingStream, engine: Any) -> None:
     hi = np.array([a.e[1], a.n[1], a.h[1]])
     stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     stream.log("world/arena", rr.Boxes3D(mins=[lo], sizes=[hi - lo], colors=[GREY], labels=["geofence"],
-                                          show_labels=False), static=True)
+                                          show_labels=False, fill_mode="majorwireframe", radii=0.002),
+               static=True)
     stream.log("world/floor", rr.Boxes3D(mins=[[lo[0], lo[1], -0.005]], sizes=[[hi[0] - lo[0], hi[1] - lo[1], 0.005]],
                                           colors=[FLOOR], fill_mode="solid"), static=True)
     # camera looking straight down from 2 m (camera frame RDF: +z forward = world -z)

@@ -144,7 +144,8 @@ class RerunSink:
                 self._text(int(v), k, "attempt", engine.clock.now_s,
                            f"attempt {n}: {attempt.describe()}, fitness {attempt.fitness:.1f}",
                            _LEVEL.get(attempt.outcome.value if attempt.outcome else "unfinished", "INFO"))
-            self._text(int(v), k, "state", engine.clock.now_s, f"ended in {rec.final_state}", "INFO")
+            end = f"ended in {rec.final_state}" if rec.final_state else "stopped before a final state (max duration)"
+            self._text(int(v), k, "state", engine.clock.now_s, end, "INFO")
         self._attempts_seen = {}  # records belong to one engine; the initial state is entered before on_start
 
     # -- internals -----------------------------------------------------------------------------
