@@ -108,6 +108,8 @@ class RerunSink:
             self._scene_logged.add(key)
 
     def on_samples(self, engine: Any, t_s: np.ndarray, values: np.ndarray, truth: np.ndarray | None) -> None:
+        if not engine.running[self.vehicles].any():  # every logged vehicle has ended: nothing moves
+            return
         self._t.append(np.asarray(t_s, dtype=np.float64).copy())
         self._v.append(values.copy())
         if truth is not None:
