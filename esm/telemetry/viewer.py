@@ -77,7 +77,9 @@ def serve_web(web_port: int = 0, grpc_port: int = 0, *, timeout_s: float = 20.0,
     grpc_port = grpc_port or free_port()
     cmd = [rerun_executable(), "--serve-web", "--bind", LOOPBACK, "--port", str(grpc_port),
            "--web-viewer-port", str(web_port), "--server-memory-limit", memory_limit]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # own session: a Ctrl-C meant for esm must not kill the server before the stream is closed
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     viewer = WebViewer(proc, web_port, grpc_port)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
