@@ -33,7 +33,8 @@ def test_plain_run_does_not_import_rerun() -> None:
 
 def test_cli_save_logs_the_sampled_vehicles(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     rrd = tmp_path / "run.rrd"
-    assert main(["run", str(MISSION), "--batch", "3", "--save", str(rrd), "--log", "sample:2"]) == 0
+    assert main(["run", str(MISSION), "--gains", "hand_tuned", "--batch", "3", "--save", str(rrd),
+                 "--log", "sample:2"]) == 0
     paths = set(read_recording(rrd))
     assert {"/vehicle/0/error/h", "/vehicle/1/error/h"} <= paths
     assert not any(p.startswith("/vehicle/2/") for p in paths)
@@ -41,8 +42,9 @@ def test_cli_save_logs_the_sampled_vehicles(tmp_path: Path, capsys: pytest.Captu
 
 
 def test_cli_rejects_bad_policy_and_suffix(tmp_path: Path) -> None:
-    assert main(["run", str(MISSION), "--save", str(tmp_path / "x.rrd"), "--log", "sampel:2"]) == 2
-    assert main(["run", str(MISSION), "--save", str(tmp_path / "x.txt")]) == 2
+    assert main(["run", str(MISSION), "--gains", "hand_tuned", "--save", str(tmp_path / "x.rrd"),
+                 "--log", "sampel:2"]) == 2
+    assert main(["run", str(MISSION), "--gains", "hand_tuned", "--save", str(tmp_path / "x.txt")]) == 2
 
 
 @pytest.mark.parametrize(("text", "mode", "k", "vehicles"), [
