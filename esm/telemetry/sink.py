@@ -8,8 +8,9 @@ Lifecycle (the engine calls these; see `esm.engine.observer`):
   on_enter   a TextLog entry at `vehicle/<v>/state`, and at `vehicle/<v>/attempt` when the
              transition ended an attempt (outcome and the criterion or error that ended it);
   on_finish  flush; a summary line per vehicle.
-Timelines: `sim_time` (the engine clock), and the sequences `trial` and `generation` set by the
-caller with `set_trial` (default: trial = vehicle index, generation 0).
+Timelines: `sim_time` (the engine clock plus an offset the caller may set, so that successive
+batches on the same entity paths follow each other), and the sequences `trial` and `generation`
+set by the caller with `set_trial` (default: trial = vehicle index, generation 0, offset 0).
 
 Entity paths (v = vehicle index in the batch; units SI, angles in radians, PWM in PWM units):
   vehicle/v/body                 Transform3D pose (truth if the rig keeps it, else the estimate)
@@ -26,8 +27,9 @@ Entity paths (v = vehicle index in the batch; units SI, angles in radians, PWM i
                                  their sum f_cycle, per tick while scoring, recomputed from the
                                  logged signals (the sum matches the rig's per-tick increment)
   vehicle/v/state, vehicle/v/attempt   TextLog
-Rig extras (PID, PWM, saturation) come from `rig.telemetry(vehicles)` when the rig has it
-(`SimRig`); they describe the last tick of a chunk, so with T > 1 they are logged at its end.
+PID outputs, PWMs and the saturated-output count (f_l) are read every tick from the sampled truth
+rows when the rig names them (`rig.truth_names` with pid_*, pwm_*, n_saturated: `SimRig`); for a
+rig without them but with `rig.telemetry(vehicles)`, they describe the last tick of each chunk.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ _I = INDEX
 ERRORS = (("n", "err_n"), ("e", "err_e"), ("h", "err_h"), ("yaw", "err_yaw"))
 PID = ("roll", "pitch", "yaw", "thrust")
 FITNESS_TERMS = ("f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l")
-_TRUTH = {"n": 0, "e": 1, "h": 2, "roll": 6, "pitch": 7, "yaw": 8}  # esm.rigs.sim.layout T_*
+_TRUTH = {"n": 0, "e": 1, "h": 2, "roll": 6, "pitch": 7, "yaw": 8, "wind_n": 13, "wind_e": 14}  # no truth_names
+_PER_TICK = ("pid_roll", "pid_pitch", "pid_yaw", "pid_thrust", "n_saturated", "pwm_1")
 _LEVEL = {"completed": "INFO", "terminated": "WARN", "erroneous": "ERROR", "unfinished": "WARN"}
 
 
@@ -72,25 +75,41 @@ class RerunSink:
         self.trail_s = float(trail_s)
         self._trial = self.vehicles.copy()
         self._generation = 0
+        self._offset_s = 0.0
+        self._tcols: dict[str, int] = dict(_TRUTH)
+        self._per_tick = False  # PID/PWM/saturation from the truth rows
+        self._nmot = 0
         self._scene_logged: set[str] = set()
+        self._styled: set[int] = set()
         self._telemetry: Any = None  # rig.telemetry, bound in on_start
         self._attempts_seen: dict[int, int] = {}  # attempts already reported, per vehicle
         self._reset_buffers()
 
     # -- caller API ----------------------------------------------------------------------------
 
-    def set_trial(self, trial_id: int | Sequence[int], generation: int) -> None:
+    def set_trial(self, trial_id: int | Sequence[int], generation: int, *, time_offset_s: float = 0.0) -> None:
         """Values of the `trial` and `generation` timelines for what is logged next: one trial id
-        for every logged vehicle, or one per logged vehicle (same order as `vehicles`)."""
+        for every logged vehicle, or one per logged vehicle (same order as `vehicles`);
+        `time_offset_s` is added to the engine clock on `sim_time`."""
         ids = np.broadcast_to(np.asarray(trial_id, dtype=np.int64), self.vehicles.shape)
         self._trial = ids.copy()
         self._generation = int(generation)
+        self._offset_s = float(time_offset_s)
+
+    def set_vehicles(self, vehicles: Sequence[int] | np.ndarray) -> None:
+        """Log these vehicles of the next batch (call between batches; trial ids reset to the
+        vehicle indices until `set_trial`)."""
+        self.vehicles = np.asarray(vehicles, dtype=np.int64).reshape(-1)
+        self._trial = self.vehicles.copy()
 
     # -- observer protocol ---------------------------------------------------------------------
 
     def on_start(self, engine: Any) -> None:
         self._dt_s = engine.dt_s
-        self._telemetry = getattr(engine.rig, "telemetry", None)
+        names = getattr(engine.rig, "truth_names", None)
+        self._tcols = {name: j for j, name in enumerate(names)} if names is not None else dict(_TRUTH)
+        self._per_tick = all(name in self._tcols for name in _PER_TICK)
+        self._telemetry = None if self._per_tick else getattr(engine.rig, "telemetry", None)
         self._scene_every = max(1, round(1.0 / (self.scene_hz * engine.dt_s)))
         self._trail_ticks = max(2, round(self.trail_s / engine.dt_s))
         self._reset_buffers()
@@ -98,14 +117,17 @@ class RerunSink:
         tether = engine.loaded.mission.tethers[engine.stage.tether]
         self._attach_m = tether.attach_below_centre
         self._prev_sp = np.array(engine.values[_I["n_sp"]:_I["yaw_sp"] + 1][:, self.vehicles]).T  # (K, 4)
-        key = f"{engine.stage.name}"
-        if key not in self._scene_logged:
+        key = f"{engine.loaded.mission.name}/{engine.stage.name}"
+        if key not in self._scene_logged:  # static: a later stage's scene replaces an earlier one's
             scene.log_scene(self.stream, engine)
-            airframe = engine.rig.airframe() if hasattr(engine.rig, "airframe") else None
-            for v in self.vehicles:
-                scene.log_airframe(self.stream, f"vehicle/{v}/body", airframe)
-                self._log_styles(int(v), airframe)
-            self._scene_logged.add(key)
+            self._scene_logged = {key}
+        new = [int(v) for v in self.vehicles if int(v) not in self._styled]
+        airframe = engine.rig.airframe() if hasattr(engine.rig, "airframe") else None
+        self._nmot = len(airframe["motors"]) if airframe is not None else 0
+        for v in new:
+            scene.log_airframe(self.stream, f"vehicle/{v}/body", airframe)
+            self._log_styles(v, airframe)
+            self._styled.add(v)
 
     def on_samples(self, engine: Any, t_s: np.ndarray, values: np.ndarray, truth: np.ndarray | None) -> None:
         if not engine.running[self.vehicles].any():  # every logged vehicle has ended: nothing moves
@@ -168,7 +190,8 @@ class RerunSink:
 
     def _indexes(self, k: int, t_s: np.ndarray) -> list[rr.TimeColumn]:
         n = len(t_s)
-        ns = np.rint(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+        ns = np.rint((np.asarray(t_s, dtype=np.float64) + self._offset_s) * 1e9).astype(np.int64)
+        ns = ns.astype("timedelta64[ns]")
         return [rr.TimeColumn("sim_time", duration=ns),  # rounded: 4.1 s, not 4.099999999
                 rr.TimeColumn("trial", sequence=np.full(n, self._trial[k])),
                 rr.TimeColumn("generation", sequence=np.full(n, self._generation))]
@@ -215,6 +238,12 @@ class RerunSink:
         ticks = np.rint(t / self._dt_s).astype(np.int64)
         scene_rows = np.flatnonzero(ticks % self._scene_every == 0)
         stacked = {key: np.stack([e[key] for e in extra]) for key in extra[0]} if extra else {}  # (E, ..., K)
+        if self._per_tick and truth is not None:  # every tick, from the truth rows
+            c = self._tcols
+            pwm0 = c["pwm_1"]
+            extra_t = t
+            stacked = {"pid": truth[:, [c["pid_roll"], c["pid_pitch"], c["pid_yaw"], c["pid_thrust"]]],
+                       "pwm": truth[:, pwm0:pwm0 + self._nmot], "n_saturated": truth[:, c["n_saturated"]]}
         for k, veh in enumerate(self.vehicles.tolist()):
             self._flush_vehicle(k, veh, t, v[:, :, k], None if truth is None else truth[:, :, k], target[:, k],
                                 scene_rows, extra_t, {key: a[..., k] for key, a in stacked.items()})
@@ -247,7 +276,7 @@ class RerunSink:
         if not len(scoring):
             return
         nsat = np.zeros(len(t))
-        if extra:  # per tick when chunks are single ticks; otherwise the chunk's last value
+        if extra:  # per tick from the truth rows; else the rig.telemetry value at each chunk's end
             pos = np.searchsorted(extra_t, t)
             nsat = extra["n_saturated"][np.minimum(pos, len(extra_t) - 1)]
         s, q = v[scoring], prev[scoring]
@@ -264,7 +293,8 @@ class RerunSink:
                      target: np.ndarray) -> None:
         send = self.stream.send_columns
         idx = self._indexes(k, t)
-        src, cols = (truth, _TRUTH) if truth is not None else (v, {n: _I[n] for n in _TRUTH})
+        src, cols = (truth, self._tcols) if truth is not None else (v, {n: _I[n] for n in ("n", "e", "h", "roll",
+                                                                                           "pitch", "yaw")})
         pos = enu(src[:, cols["n"]], src[:, cols["e"]], src[:, cols["h"]])
         quat = quat_enu(src[:, cols["roll"]], src[:, cols["pitch"]], src[:, cols["yaw"]])
         send(f"{p}/body", idx, rr.Transform3D.columns(translation=pos, quaternion=quat))
@@ -284,7 +314,7 @@ class RerunSink:
         line = rr.LineStrips3D.columns(strips=strips, colors=colours).partition(np.ones(len(t), np.int64))
         send(f"{p}/tether/line", idx, line)
         if truth is not None:
-            wind = np.stack([truth[:, 14], truth[:, 13], np.zeros(len(t))], -1)  # T_WIND_E, T_WIND_N
+            wind = np.stack([truth[:, self._tcols["wind_e"]], truth[:, self._tcols["wind_n"]], np.zeros(len(t))], -1)
             send(f"{p}/wind", idx, rr.Arrows3D.columns(origins=pos, vectors=0.05 * wind))
         # trail: the last trail_s of the drawn position at 10 Hz, sent at 5 Hz
         hist, count = self._trail.get(k, (np.zeros((0, 3)), 0))

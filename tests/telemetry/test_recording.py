@@ -91,3 +91,66 @@ def test_two_replays_give_identical_recordings(tmp_path: Path) -> None:
                 out.extend(repr(sorted((k, v[i]) for k, v in cols.items())) for i in range(n))
             return sorted(out)
         assert rows(ra[entity]) == rows(rb[entity]), entity
+
+
+class _ChunkEnds:
+    """Observer: truth samples per tick and `SimRig.telemetry` at the end of every chunk."""
+
+    def __init__(self) -> None:
+        self.vehicles = np.array([0], np.int64)
+        self.t: list[float] = []
+        self.truth: list[np.ndarray] = []
+        self.ends: list[tuple[float, dict]] = []
+        self.chunk_lengths: list[int] = []
+
+    def on_start(self, engine) -> None: ...
+
+    def on_samples(self, engine, t_s, values, truth) -> None:
+        self.t.extend(t_s.tolist())
+        self.truth.extend(truth[:, :, 0].copy())
+        self.chunk_lengths.append(len(t_s))
+        tele = engine.rig.telemetry(self.vehicles)
+        self.ends.append((float(t_s[-1]), {k: np.array(v[..., 0]) for k, v in tele.items()}))
+
+    def on_enter(self, engine, vehicle, path, t_s) -> None: ...
+
+    def on_finish(self, engine) -> None: ...
+
+
+def test_pid_and_pwm_every_tick_match_rig_telemetry_at_chunk_ends(flight) -> None:
+    from esm.control.gains import HAND_TUNED
+    from esm.engine.batch import run_batch
+    from esm.mission.load import load_mission
+    from esm.rigs.profiles import open_rig
+    from esm.rigs.sim import layout as L
+    from tests.telemetry.conftest import FLIGHT_S, MISSION
+
+    loaded = load_mission(MISSION)
+    rig = open_rig(loaded.mission.rig, loaded.path)
+    obs = _ChunkEnds()
+    run_batch(loaded, rig, 1, seeds=[3], gains=np.array([HAND_TUNED]), max_s=FLIGHT_S, observers=[obs])
+    assert max(obs.chunk_lengths) > 1  # chunks of many ticks: the case the truth rows are for
+    truth = np.array(obs.truth)
+    at = {round(t, 9): i for i, t in enumerate(obs.t)}
+    nmot = len(rig.airframe()["motors"])
+    for t_end, tele in obs.ends:
+        row = truth[at[round(t_end, 9)]]
+        assert np.array_equal(row[L.T_D_ROLL:L.T_D_T + 1], tele["pid"])
+        assert np.array_equal(row[L.T_PWM:L.T_PWM + nmot], tele["pwm"])
+        assert row[L.T_NSAT] == tele["n_saturated"]
+    # the recording of the same flight (seed 3) has a PID and PWM row for every tick, equal to the truth
+    _, rec, capture, _ = flight
+    t_pid, pid = scalar_series(rec, "/vehicle/0/pid")
+    t_pwm, pwm = scalar_series(rec, "/vehicle/0/pwm")
+    assert len(t_pid) == len(t_pwm) == len(capture.t) == len(obs.t)
+    assert np.array_equal(pid, truth[:, L.T_D_ROLL:L.T_D_T + 1])
+    assert np.array_equal(pwm, truth[:, L.T_PWM:L.T_PWM + nmot])
+    assert np.ptp(pid[:, 3]) > 1.0 and np.ptp(pwm[:, 0]) > 1.0  # they vary from tick to tick
+
+
+def test_layout_versions_agree() -> None:
+    """numba caches each jitted file on its own source: a layout change must touch all three."""
+    from esm.rigs.sim import kernel, layout, pipeline
+
+    assert kernel.LAYOUT_VERSION == layout.LAYOUT_VERSION == pipeline.LAYOUT_VERSION
+    assert len(layout.TRUTH_NAMES) == layout.N_TRUTH

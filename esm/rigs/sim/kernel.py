@@ -65,7 +65,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 4  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 5  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -497,7 +497,8 @@ def _write_signals(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray)
 
 @_jit
 def _write_truth(s: np.ndarray, i: int, truth: np.ndarray) -> None:
-    """Ground truth (column i) for logging: position, velocity, attitude, rates, tension, wind."""
+    """Ground truth (column i) for logging: position, velocity, attitude, rates, tension, wind,
+    thrust; this tick's PID outputs, saturated-output count and motor commands (layout T_*)."""
     qw, qx, qy, qz = s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ]
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
     r10 = 2.0 * (qx * qy + qw * qz)
@@ -520,6 +521,13 @@ def _write_truth(s: np.ndarray, i: int, truth: np.ndarray) -> None:
     truth[L.T_WIND_N, i] = s[L.S_WIND_N]
     truth[L.T_WIND_E, i] = s[L.S_WIND_E]
     truth[L.T_THRUST, i] = s[L.S_THRUST]
+    truth[L.T_D_ROLL, i] = s[L.S_D_ROLL]
+    truth[L.T_D_PITCH, i] = s[L.S_D_PITCH]
+    truth[L.T_D_YAW, i] = s[L.S_D_YAW]
+    truth[L.T_D_T, i] = s[L.S_D_T]
+    truth[L.T_NSAT, i] = s[L.S_NSAT]
+    for m in range(L.MAX_MOTORS):
+        truth[L.T_PWM + m, i] = s[L.S_PWM + m]
 
 
 

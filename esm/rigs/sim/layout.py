@@ -4,14 +4,15 @@
 rows are motors, columns `M_*`; per-vehicle `state: (N_STATE, N) float64` rows `S_*`;
 `truth: (N_TRUTH, N)` rows `T_*`. Events are bits `EV_*` in `events: (N,) int64`.
 
-The kernel reads these integers as compile-time constants. numba's on-disk cache is keyed on the
-kernel's source file, so `kernel.py` carries `LAYOUT_VERSION` and must be touched when this file
-changes.
+The kernel reads these integers as compile-time constants. numba's on-disk cache is keyed on each
+jitted function's own source file (not on what it calls or reads), so `kernel.py` and
+`pipeline.py` carry `LAYOUT_VERSION` and both must be bumped when this file or the kernel changes
+(a test checks the three agree).
 """
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 4
+LAYOUT_VERSION = 5
 
 MAX_MOTORS = 8
 
@@ -63,15 +64,21 @@ S_RING_N = S_HIST_H + 5
 S_RING_E = S_RING_N + RING
 N_STATE = S_RING_E + RING
 
-# ---- truth rows (for logging): NED->NEU converted, like the signals
+# ---- truth rows (for logging): NED->NEU converted, like the signals; then this tick's PID
+# outputs (copies of S_D_*), PID outputs at their limit (S_NSAT, f_l) and the 8 motor commands
+# (S_PWM; rows beyond the airframe's motors are 0), so that telemetry has them every tick
 (
     T_N, T_E, T_H, T_VN, T_VE, T_VV, T_ROLL, T_PITCH, T_YAW, T_P, T_Q, T_R,
     T_TENSION, T_WIND_N, T_WIND_E, T_THRUST,
-) = range(16)
-N_TRUTH = 16
+    T_D_ROLL, T_D_PITCH, T_D_YAW, T_D_T, T_NSAT,
+) = range(21)
+T_PWM = 21
+N_TRUTH = T_PWM + MAX_MOTORS
 TRUTH_NAMES: tuple[str, ...] = (
     "n", "e", "h", "vn", "ve", "vv", "roll", "pitch", "yaw", "p", "q", "r",
     "tether_tension", "wind_n", "wind_e", "thrust",
+    "pid_roll", "pid_pitch", "pid_yaw", "pid_thrust", "n_saturated",
+    *(f"pwm_{m + 1}" for m in range(MAX_MOTORS)),
 )
 
 # ---- event bits

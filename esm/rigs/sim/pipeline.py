@@ -22,6 +22,11 @@ from esm.rigs.sim import layout as L
 from esm.rigs.sim.kernel import _tick, _write_signals, _write_truth
 from esm.signals import INDEX
 
+#: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
+#: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
+#: kernel change recompiles this file too
+LAYOUT_VERSION = 5
+
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
 _ERR_N, _ERR_YAW, _ERR_POS = INDEX["err_n"], INDEX["err_yaw"], INDEX["err_pos"]

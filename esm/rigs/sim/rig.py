@@ -163,6 +163,8 @@ class SimRig:
 
     # ------------------------------------------------------------------ compiled mission path
     event_bits = L.EVENT_BITS
+    #: names of the `truth` rows (the sampled truth the engine hands observers, per tick)
+    truth_names = L.TRUTH_NAMES
 
     def run_mission_ticks(self, commands: Commands, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
                           entered_at: np.ndarray, attempt_start: np.ndarray, leaf: np.ndarray,
@@ -190,7 +192,9 @@ class SimRig:
         pwm: (n_motors, K) motor commands after mixer and clamp [PWM] (pwm_min armed on the floor,
         0 disarmed); omega: (n_motors, K) motor speeds [rad/s]; wind: (2, K) wind at the vehicle
         north, east [m/s]; n_saturated: (K,) PID outputs at their limit (f_l of Appendix A);
-        thrust: (K,) [N]. Views of one fresh copy; the kernel only stores these rows, it never reads them."""
+        thrust: (K,) [N]. Views of one fresh copy; the kernel only stores these rows, it never reads them.
+        pid, pwm and n_saturated are also truth rows (`truth_names` pid_*, pwm_*, n_saturated), so
+        observers get them every tick; at a chunk's end both agree."""
         nmot = int(self.params[L.P_NMOT])
         rows = self._telemetry_rows.get(nmot)
         if rows is None:
