@@ -73,8 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording of the run")
     r.add_argument("--serve", action="store_true",
                    help="serve the Rerun web viewer on 127.0.0.1, print its URL, keep serving until Ctrl-C")
-    r.add_argument("--log", default="sample:1", metavar="POLICY",
-                   help="vehicles to log with --viewer/--save/--serve: all | best | sample:K (default sample:1)")
+    r.add_argument("--log", default=None, metavar="POLICY",
+                   help="what --viewer/--save/--serve log: all | best | sample:K. Experiment (default best): "
+                        "re-fly each generation's best flight, or stream the first K / all vehicles of each "
+                        "batch; with --gains (default sample:1): the first K / all vehicles")
     r.set_defaults(func=_run)
 
     ls = sub.add_parser("runs", help="list stored runs (folders with a run.db) and their status")

@@ -73,22 +73,36 @@ def run_experiments(args: argparse.Namespace) -> int:
         for folder in folders:
             if (folder / "run.db").exists():
                 raise EsmError(f"--out: {folder} already holds a run; use --resume {folder} to continue it")
+    wants_telemetry = bool(getattr(args, "viewer", False) or getattr(args, "save", None)
+                           or getattr(args, "serve", False))
+    if wants_telemetry and len(folders) > 1:
+        raise EsmError("--viewer/--save/--serve stream one run; with --repeats, look at each run afterwards "
+                       "with esm replay RUN_DIR")
+    if getattr(args, "log", None) is not None and not wants_telemetry:
+        raise EsmError("--log chooses what --viewer/--save/--serve log; give one of them")
     executor = make_executor(args.executor)
+    telemetry = None
     summaries = []
     try:
+        if wants_telemetry:
+            from esm.telemetry.cli import Telemetry
+
+            telemetry = Telemetry.open_experiment(args, load_mission(args.file), executor)
         for k, folder in enumerate(folders):
             def show(entry: dict[str, Any]) -> None:
                 if not args.quiet:
                     print(progress_line(entry), file=sys.stderr, flush=True)
 
             run = ExperimentRun(args.file, folder, seed=seed + k, executor=executor, acceptance=args.acceptance,
-                                progress=show)
+                                progress=show, telemetry=telemetry.experiment if telemetry else None)
             print(f"run folder {folder} (seed {seed + k}, executor {args.executor})", file=sys.stderr)
             summary = run.run()
             summaries.append(summary)
             print(summary_text(summary))
     finally:
         executor.close()
+    if telemetry is not None:
+        telemetry.close()
     if len(summaries) > 1:
         cgs = [s["convergence_generation"] for s in summaries]
         done = [c for c in cgs if c is not None]

@@ -7,11 +7,16 @@ numbers as the local one.
 - `process[:K]`: a pool of K worker processes (default: CPU count), the batch split into K parts.
 - `dask://HOST:PORT`: a Dask `distributed` scheduler; the batch is split over its workers
   (optional extra `esm[dask]`). Workers must see the mission and rig files at the same paths.
+
+Only `local` takes engine observers (`accepts_observers`): live telemetry of every flight needs
+the flights in this process. With the pool executors an experiment logs generation statistics
+and (policy `best`) re-flies each generation's best flight here (`esm.telemetry.experiment`).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Protocol
@@ -43,20 +48,25 @@ def _mission_and_rig(mission: Path) -> tuple[Any, Any]:
     return _CACHE[mission]
 
 
-def evaluate_chunk(mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+def evaluate_chunk(mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray,
+                   observers: Sequence[Any] = ()) -> list[VehicleRecord]:
     from esm.engine.batch import run_batch
 
     if len(seeds) == 0:
         return []
     loaded, rig = _mission_and_rig(mission)
-    return run_batch(loaded, rig, len(seeds), stage=stage, seeds=[int(s) for s in seeds], gains=gains)
+    return run_batch(loaded, rig, len(seeds), stage=stage, seeds=[int(s) for s in seeds], gains=gains,
+                     observers=observers)
 
 
 class LocalExecutor:
     name = "local"
+    #: `evaluate` takes engine observers (live telemetry of the flights); the pool executors do not
+    accepts_observers = True
 
-    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
-        return evaluate_chunk(mission, stage, gains, seeds)
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray,
+                 observers: Sequence[Any] = ()) -> list[VehicleRecord]:
+        return evaluate_chunk(mission, stage, gains, seeds, observers)
 
     def close(self) -> None:
         pass

@@ -72,8 +72,10 @@ def find_acceptance(mission_path: Path) -> Path:
 class ExperimentRun:
     def __init__(self, mission_path: Path, folder: Path, *, seed: int = 0, executor: Executor | None = None,
                  acceptance: Path | None = None, progress: Callable[[dict[str, Any]], None] | None = None,
-                 overrides: dict[str, Any] | None = None):
-        """`overrides`: `Experiment` fields replaced for this run (tests: small budgets)."""
+                 overrides: dict[str, Any] | None = None, telemetry: Any = None):
+        """`overrides`: `Experiment` fields replaced for this run (tests: small budgets).
+        `telemetry`: an `esm.telemetry.experiment.ExperimentTelemetry` (or anything with its
+        `flight_observers`, `flights_done`, `generation`, `finish` methods), None: no telemetry."""
         self.mission_path = Path(mission_path).resolve()
         self.loaded: LoadedMission = load_mission(self.mission_path)
         if overrides:
@@ -85,6 +87,8 @@ class ExperimentRun:
         self.seed = int(seed)
         self.executor = executor or LocalExecutor()
         self.progress = progress
+        self.telemetry = telemetry
+        self._cum_gen = 0  # generations over all stages so far (the `generation` timeline of telemetry)
         self.store = RunStore(folder)
         self.folder = self.store.folder
         from esm.rigs.profiles import find_profile
@@ -127,15 +131,24 @@ class ExperimentRun:
             path = self.acceptance_path if acceptance else self.mission_path
             stage = loaded.mission.experiment.stages[0].name if acceptance else stage_name
             seeds = np.array([derive_seed(self.seed, *keys[j]) for j in missing], dtype=np.int64)
+            ids = self.store.next_id() + np.arange(len(missing))  # the trial ids `add` assigns
+            observers: list[Any] = []
+            if self.telemetry is not None and not acceptance:
+                observers = self.telemetry.flight_observers(self.executor, ids, self._cum_gen)
             t0 = time.perf_counter()
-            records = self.executor.evaluate(path, stage, gains[missing], seeds)
+            if observers:
+                records = self.executor.evaluate(path, stage, gains[missing], seeds, observers=observers)
+                self.telemetry.flights_done(records)
+            else:
+                records = self.executor.evaluate(path, stage, gains[missing], seeds)
             wall = (time.perf_counter() - t0) / len(missing)
             rows = []
-            for j, seed, rec in zip(missing, seeds.tolist(), records, strict=True):
+            for j, trial, seed, rec in zip(missing, ids.tolist(), seeds.tolist(), records, strict=True):
                 kind, si, gen, ind, flight = keys[j]
                 fl = flight_from_record(rec)
                 rows.append({
-                    "run": self.folder.name, "kind": kind, "stage": si, "stage_name": stage, "generation": gen,
+                    "id": trial, "run": self.folder.name, "kind": kind, "stage": si, "stage_name": stage,
+                    "generation": gen,
                     "individual": ind, "flight": flight, "gains": json.dumps(gains[j].tolist()),
                     "cr": _num(meta.get("CR"), j), "f": _num(meta.get("F"), j), "fitness": fl.fitness,
                     "components": None, "completed": int(fl.completed), "outcome": fl.outcome, "reason": fl.reason,
@@ -198,6 +211,7 @@ class ExperimentRun:
         gains = np.array(ck["pending"], dtype=np.float64)
         opt = make_optimiser(self.exp.optimiser.name, self.n, derive_seed(self.seed, "optimiser", si),
                              dict(self.exp.optimiser.settings))
+        self._cum_gen = ck["generations_total"]
         res = self._evaluate(si, 0, gains, {})
         opt.initialise(gains, res["fitness"])
         ck.update(phase="generation", generation=0, pending=None, optimiser=opt.state(),
@@ -209,6 +223,7 @@ class ExperimentRun:
         si, gen = ck["stage"], ck["generation"] + 1
         opt = restore_optimiser(ck["optimiser"])
         ask = opt.ask(self.n)
+        self._cum_gen = ck["generations_total"] + 1
         res = self._evaluate(si, gen, ask.gains, ask.meta)
         replaced = opt.tell(res["fitness"])
         success = np.array(ck["success"], bool)
@@ -232,6 +247,10 @@ class ExperimentRun:
             "evaluations": self.store.count("eval"),
         }
         ck["history"].append(entry)
+        if self.telemetry is not None:
+            self.telemetry.generation(entry, ck["generations_total"], self.store.flights_of("eval", ck["stage"],
+                                                                                           ck["generation"]),
+                                      self.mission_path)
         if self.progress:
             wall = time.perf_counter() - self._wall0
             self.progress({**entry, "evals_per_s": self.flown / wall if wall > 0 else 0.0})
@@ -279,6 +298,8 @@ class ExperimentRun:
                 self.store.save_checkpoint(ck)
             summary = self._summary(ck, wall_before)
             write_atomic(self.folder / "summary.json", json.dumps(summary, indent=1) + "\n")
+            if self.telemetry is not None:
+                self.telemetry.finish(summary)
             self.store.set_meta(status=ck["status"])
             return summary
         finally:

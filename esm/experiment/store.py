@@ -131,7 +131,7 @@ class RunStore:
     def add(self, rows: list[dict[str, Any]], records: list[VehicleRecord]) -> None:
         """Commit flights (one transaction): `rows` hold the evaluation columns, `records` the
         engine's records (attempts are taken from them)."""
-        cols = ["run", "kind", "stage", "stage_name", "generation", "individual", "flight", "gains", "cr", "f",
+        cols = ["id", "run", "kind", "stage", "stage_name", "generation", "individual", "flight", "gains", "cr", "f",
                 "fitness", "components", "completed", "outcome", "reason", "attempts", "erroneous", "final_state",
                 "seed", "rig_sha256", "mission_sha256", "sim_s", "wall_s"]
         sql = f"INSERT INTO evaluations ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})"
@@ -148,6 +148,18 @@ class RunStore:
             self.db.execute("ROLLBACK")
             raise
         kill_point("commit")
+
+    def next_id(self) -> int:
+        """The id the next added evaluation gets (rows of one `add` get consecutive ids in order):
+        the stable trial id telemetry logs and `esm replay --trial` takes."""
+        return int(self.db.execute("SELECT COALESCE(MAX(id), 0) + 1 FROM evaluations").fetchone()[0])
+
+    def flights_of(self, kind: str, stage: int, generation: int) -> list[dict[str, Any]]:
+        """Every stored flight of one generation (first flights and re-evaluations), by id."""
+        cur = self.db.execute("SELECT * FROM evaluations WHERE kind = ? AND stage = ? AND generation = ? ORDER BY id",
+                              (kind, stage, generation))
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
 
     def count(self, kind: str | None = None) -> int:
         if kind is None:

@@ -1,6 +1,7 @@
 """The default viewer layout: 3D scene and state log on the left; error plots per DoF, fitness,
-PID outputs, motor PWMs and tether tension on the right. Entity path filters only support a
-trailing `/**`, so every view lists the logged vehicles explicitly.
+PID outputs, motor PWMs and tether tension in the middle; for an experiment, a third column with
+the generation statistics (fitness best/mean/worst, successes, mean CR and F, stage log). Entity
+path filters only support a trailing `/**`, so every view lists the logged vehicles explicitly.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ DOFS = ("n", "e", "h", "roll", "pitch", "yaw")
 _UNITS = {"n": "m", "e": "m", "h": "m", "roll": "rad", "pitch": "rad", "yaw": "rad"}
 
 
-def default_blueprint(vehicles: Sequence[int], *, play_state: str = "following") -> rrb.Blueprint:
+def default_blueprint(vehicles: Sequence[int], *, play_state: str = "following",
+                      experiment: bool = False) -> rrb.Blueprint:
     """`play_state`: "following" (the time cursor follows the newest data: live runs, and a saved
-    file opens at its end), "playing" or "paused"."""
+    file opens at its end), "playing" or "paused". `experiment`: add the generation statistics."""
     vs = [int(v) for v in vehicles] or [0]
     scene = rrb.Spatial3DView(
         name="testbed", origin="/",
@@ -38,12 +40,18 @@ def default_blueprint(vehicles: Sequence[int], *, play_state: str = "following")
                                  contents=[f"+ /vehicle/{v}/tether/tension" for v in vs])
     log = rrb.TextLogView(name="states and attempts", origin="/",
                           contents=[f"+ /vehicle/{v}/{leaf}" for v in vs for leaf in ("state", "attempt")])
+    columns = [rrb.Vertical(scene, log, row_shares=[3, 1]),
+               rrb.Vertical(errors, rrb.Tabs(fitness, terms, pid, pwm, tension), row_shares=[3, 2])]
+    if experiment:
+        columns.append(rrb.Vertical(
+            rrb.TimeSeriesView(name="fitness per generation", origin="/", contents=["+ /experiment/fitness/**"]),
+            rrb.TimeSeriesView(name="successes", origin="/", contents=["+ /experiment/successes"]),
+            rrb.TimeSeriesView(name="mean CR, F (self-adaptation)", origin="/", contents=["+ /experiment/rates/**"]),
+            rrb.TextLogView(name="stages, best flights", origin="/",
+                            contents=["+ /experiment/stage", "+ /experiment/best_flight"]),
+            row_shares=[3, 2, 2, 2]))
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(scene, log, row_shares=[3, 1]),
-            rrb.Vertical(errors, rrb.Tabs(fitness, terms, pid, pwm, tension), row_shares=[3, 2]),
-            column_shares=[1, 1],
-        ),
+        rrb.Horizontal(*columns, column_shares=[1, 1, 1][:len(columns)]),
         rrb.TimePanel(timeline="sim_time", expanded=True, play_state=play_state),
         rrb.SelectionPanel(expanded=False),
         rrb.BlueprintPanel(expanded=False),

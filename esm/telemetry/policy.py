@@ -1,9 +1,14 @@
-"""Which vehicles of a batch are logged: `--log all | best | sample:K` (no Rerun import).
+"""Which flights are logged: `--log all | best | sample:K` (no Rerun import).
 
+Experiments (`esm run MISSION`, see `esm.telemetry.experiment`):
+- `best` (the default): after each generation its best stored flight is re-flown (deterministic
+  sim) and logged; any executor.
+- `sample:K`: the first K vehicles of every stage batch, live; `all`: every vehicle (local executor).
+One evaluation (`esm run MISSION --gains ...`):
 - `sample:K` (the default, K = 1): the first K vehicles of the batch. Cheap and live.
 - `all`: every vehicle (costs about linearly in the batch size; see docs/telemetry.md).
-- `best`: which vehicle was best is only known at the end of a batch, so for now it records
-  every vehicle like `all`; the run store (issue 5, part 2) will replay the best trial instead.
+- `best`: which vehicle was best is only known at the end of the batch, so here it records every
+  vehicle like `all`.
 """
 
 from __future__ import annotations
