@@ -79,6 +79,21 @@ def _parser() -> argparse.ArgumentParser:
                         "batch; with --gains (default sample:1): the first K / all vehicles")
     r.set_defaults(func=_run)
 
+    rp = sub.add_parser("replay", help="re-fly stored trials of a run from their gains and seeds and log them")
+    rp.add_argument("folder", type=Path, metavar="RUN_DIR")
+    which = rp.add_mutually_exclusive_group()
+    which.add_argument("--trial", type=int, metavar="ID", help="the trial with this id (the `trial` timeline)")
+    which.add_argument("--best", action="store_true",
+                       help="the highest-fitness flight of the last stage the run reached (the default)")
+    which.add_argument("--generation", type=int, metavar="G",
+                       help="every flight of generation G (per stage, as in the progress lines), as one batch")
+    rp.add_argument("--stage", help="with --generation: the stage (default: the only one that has generation G)")
+    rp.add_argument("--viewer", action="store_true", help="stream to a spawned Rerun viewer")
+    rp.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording")
+    rp.add_argument("--serve", action="store_true",
+                    help="serve the Rerun web viewer on 127.0.0.1, print its URL, keep serving until Ctrl-C")
+    rp.set_defaults(func=_replay, log=None)
+
     ls = sub.add_parser("runs", help="list stored runs (folders with a run.db) and their status")
     ls.add_argument("folder", nargs="?", type=Path, default=Path("runs"))
     ls.set_defaults(func=_runs)
@@ -198,6 +213,37 @@ def _run(args: argparse.Namespace) -> int:
     if telemetry:
         telemetry.close()
     return EXIT_OK
+
+
+def _replay(args: argparse.Namespace) -> int:
+    """Exit 0: every re-flown trial reproduced its stored fitness; 1: some did not."""
+    if args.stage is not None and args.generation is None:
+        raise EsmError("--stage selects the stage of --generation G")
+    from esm.telemetry.replay import replay_run, select_trials
+
+    rows, meta = select_trials(args.folder, trial=args.trial, generation=args.generation, stage=args.stage,
+                               best=args.best or (args.trial is None and args.generation is None))
+    telemetry = None
+    if args.viewer or args.save or args.serve:
+        from esm.telemetry.blueprint import default_blueprint
+        from esm.telemetry.cli import Telemetry, _stream
+
+        stream, server = _stream(args, default_blueprint(list(range(len(rows)))), f"esm:{meta.get('mission')}:replay")
+        telemetry = Telemetry(stream, [], server, args.save, list(range(len(rows))))
+    done = replay_run(args.folder, rows, meta, telemetry.stream if telemetry else None)
+    for r in done:
+        row = r.row
+        stored = "-" if row["fitness"] is None else f"{row['fitness']:.6f}"
+        again = "-" if r.fitness is None else f"{r.fitness:.6f}"
+        print(f"trial {row['id']}: {row['kind']} {row['stage_name']} generation {row['generation']} individual "
+              f"{row['individual']} flight {row['flight']} seed {row['seed']}: stored fitness {stored}, replayed "
+              f"{again} ({'same' if r.same else 'DIFFERENT'})")
+    if telemetry:
+        telemetry.close()
+    bad = sum(not r.same for r in done)
+    if bad:
+        print(f"{bad} of {len(done)} replayed trials did not reproduce their stored fitness", file=sys.stderr)
+    return EXIT_FAILED if bad else EXIT_OK
 
 
 def _runs(args: argparse.Namespace) -> int:
