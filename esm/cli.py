@@ -74,9 +74,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--serve", action="store_true",
                    help="serve the Rerun web viewer on 127.0.0.1, print its URL, keep serving until Ctrl-C")
     r.add_argument("--log", default=None, metavar="POLICY",
-                   help="what --viewer/--save/--serve log: all | best | sample:K. Experiment (default best): "
-                        "re-fly each generation's best flight, or stream the first K / all vehicles of each "
-                        "batch; with --gains (default sample:1): the first K / all vehicles")
+                   help="what --viewer/--save/--serve log: all | best | best:new | sample:K. Experiment "
+                        "(default best:new): re-fly a generation's best flight when it is a new stage record "
+                        "(best: after every generation), or stream the first K / all vehicles of each batch; "
+                        "with --gains (default sample:1): the first K / all vehicles")
     r.set_defaults(func=_run)
 
     rp = sub.add_parser("replay", help="re-fly stored trials of a run from their gains and seeds and log them")

@@ -2,7 +2,7 @@
 final flush included), median of `--repeat` runs, configurations interleaved in one session:
 
 1. the experiment: `esm run MISSION --seed S` against `esm run MISSION --seed S --save F.rrd`
-   (the default experiment policy, `best`; `--policies` adds others, e.g. best,sample:1);
+   (the default experiment policy, `best:new`; `--policies` adds others, e.g. default,best,sample:1);
 2. one evaluation: `esm run MISSION --gains hand_tuned --batch N` with and without `--save`.
 
     PYTHONPATH=. python tools/bench_telemetry.py missions/tse.yaml --seed 1 --repeat 3

@@ -83,7 +83,7 @@ class Telemetry:
 
 
 #: the experiment default: re-fly each generation's best flight (measured overhead: docs/telemetry.md)
-DEFAULT_EXPERIMENT_POLICY = "best"
+DEFAULT_EXPERIMENT_POLICY = "best:new"
 
 
 def _stream(args: Namespace, blueprint: Any, application_id: str) -> tuple[Any, Any]:

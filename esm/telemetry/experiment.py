@@ -16,6 +16,8 @@ Flights, by policy (`esm.telemetry.policy`):
             first flights and re-evaluations) is re-flown here from its stored gains and seed (the
             sim is deterministic) and logged as `vehicle/0`; the replayed fitness is checked
             against the stored one (`mismatches`). Works with every executor.
+  best:new  (the default) the same, but only when that flight beats every earlier flight of the
+            stage: the current champion and its improvements, at a fraction of the cost.
   sample:K  the first K vehicles of every stage batch, live, as the executor flies them;
   all       every vehicle of every stage batch, live. Both need the local executor (the pool
             executors fly in other processes; they get generation statistics only).
@@ -50,6 +52,7 @@ class ExperimentTelemetry:
         self.replayed = 0  # best flights re-flown
         self.mismatches: list[tuple[int, float, float | None]] = []  # (trial, stored, replayed)
         self._stage: str | None = None
+        self._records: dict[str, float] = {}  # best:new: best flight fitness logged so far, per stage
         self._styled = False
 
     # -- ExperimentRun hooks ---------------------------------------------------------------------
@@ -102,6 +105,11 @@ class ExperimentTelemetry:
         if not scored:
             return
         best = max(scored, key=lambda f: (f["fitness"], -f["id"]))
+        if self.policy.new_only:
+            record = self._records.get(best["stage_name"])
+            if record is not None and best["fitness"] <= record:
+                return
+            self._records[best["stage_name"]] = best["fitness"]
         loaded, rig = _mission_and_rig(mission_path)
         self.sink.set_vehicles([0])
         self.sink.set_trial(best["id"], generation, time_offset_s=self.offset_s)

@@ -1,8 +1,10 @@
 """Which flights are logged: `--log all | best | sample:K` (no Rerun import).
 
 Experiments (`esm run MISSION`, see `esm.telemetry.experiment`):
-- `best` (the default): after each generation its best stored flight is re-flown (deterministic
-  sim) and logged; any executor.
+- `best:new` (the default): after a generation, its best stored flight is re-flown (deterministic
+  sim) and logged when it beats every earlier flight of the stage (a new record; always in a
+  stage's generation 0); any executor.
+- `best`: the same after every generation (costs about 60 % on missions/tse.yaml: docs/telemetry.md).
 - `sample:K`: the first K vehicles of every stage batch, live; `all`: every vehicle (local executor).
 One evaluation (`esm run MISSION --gains ...`):
 - `sample:K` (the default, K = 1): the first K vehicles of the batch. Cheap and live.
@@ -31,15 +33,19 @@ class LogMode(Enum):
 class LogPolicy:
     mode: LogMode = LogMode.SAMPLE
     k: int = 1
+    new_only: bool = False  # best:new
 
     @classmethod
     def parse(cls, text: str) -> LogPolicy:
-        """`all`, `best`, `sample` or `sample:K` (K >= 1); anything else raises EsmError."""
+        """`all`, `best`, `best:new`, `sample` or `sample:K` (K >= 1); anything else raises EsmError."""
         word, _, arg = text.strip().partition(":")
         try:
             mode = LogMode(word)
         except ValueError:
-            raise EsmError(f"--log: unknown policy '{text}'; expected all, best or sample:K (e.g. sample:3)") from None
+            raise EsmError(f"--log: unknown policy '{text}'; expected all, best, best:new or sample:K "
+                           "(e.g. sample:3)") from None
+        if mode is LogMode.BEST and arg == "new":
+            return cls(mode, 0, True)
         if mode is not LogMode.SAMPLE:
             if arg:
                 raise EsmError(f"--log: '{word}' takes no argument, got '{text}'")
@@ -57,4 +63,6 @@ class LogPolicy:
         return np.arange(batch, dtype=np.int64)
 
     def __str__(self) -> str:
-        return f"sample:{self.k}" if self.mode is LogMode.SAMPLE else self.mode.value
+        if self.mode is LogMode.SAMPLE:
+            return f"sample:{self.k}"
+        return "best:new" if self.new_only else self.mode.value

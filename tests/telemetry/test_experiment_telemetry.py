@@ -1,0 +1,189 @@
+"""Experiment streaming (`esm run MISSION --save`) and `esm replay RUN_DIR` on the small fixture
+mission (population 4, two stages): generation statistics read back equal summary.json, the
+re-flown best flights and replayed trials reproduce their stored fitness exactly."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from esm.cli import main
+from tests.experiment.conftest import make_mission_folder
+from tests.telemetry.conftest import read_recording, rr, scalar_series
+
+
+def _generation_series(rec: dict, entity: str) -> list[tuple[int, float]]:
+    out = []
+    for cols in rec[entity]:
+        if "Scalars:scalars" in cols:
+            out.extend(zip(cols["generation"], (x[0] for x in cols["Scalars:scalars"]), strict=True))
+    return out
+
+
+def _texts(rec: dict, entity: str) -> list[str]:
+    return [x for cols in rec.get(entity, []) for row in cols.get("TextLog:text", []) for x in row]
+
+
+@pytest.fixture(scope="module")
+def streamed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict]:
+    root = tmp_path_factory.mktemp("exp")
+    mission = make_mission_folder(root)
+    folder, rrd = root / "run", root / "run.rrd"
+    assert main(["run", str(mission), "--seed", "1", "--out", str(folder), "--save", str(rrd), "--quiet",
+                 "--log", "best"]) == 0
+    return folder, rrd, json.loads((folder / "summary.json").read_text())
+
+
+def test_generation_stats_equal_the_summary(streamed) -> None:
+    folder, rrd, summary = streamed
+    rec = read_recording(rrd)
+    paths = {"/experiment/fitness/best", "/experiment/fitness/mean", "/experiment/fitness/worst",
+             "/experiment/successes", "/experiment/rates/CR", "/experiment/rates/F", "/experiment/stage",
+             "/experiment/best_flight"}
+    assert paths <= set(rec), sorted(paths - set(rec))
+    history = summary["history"]
+    # generation timeline: generations over all stages (a stage's generation 0 shares the previous
+    # stage's last number); rows in log order within a generation
+    cum, expected = [], []
+    offset = 0
+    for k, h in enumerate(history):
+        if k and h["stage"] != history[k - 1]["stage"]:
+            offset += history[k - 1]["generation"]
+        cum.append(offset + h["generation"])
+    assert cum[-1] == summary["generations"]
+    for entity, key in (("fitness/best", "best"), ("fitness/mean", "mean"), ("fitness/worst", "worst"),
+                        ("successes", "successes"), ("rates/CR", "mean_CR"), ("rates/F", "mean_F")):
+        got = _generation_series(rec, f"/experiment/{entity}")
+        expected = [(g, h[key]) for g, h in zip(cum, history, strict=True) if h[key] is not None]
+        assert got == expected, entity  # exact: the same float64
+    stages = _texts(rec, "/experiment/stage")
+    assert [s.split()[1] for s in stages[:2]] == ["stage1", "stage2"] and stages[-1].startswith("run ended")
+
+
+def test_best_flight_of_each_generation_is_reflown_with_the_same_fitness(streamed) -> None:
+    folder, rrd, summary = streamed
+    rec = read_recording(rrd)
+    texts = _texts(rec, "/experiment/best_flight")
+    assert len(texts) == len(summary["history"])
+    assert all(t.endswith("replayed the same") for t in texts), texts
+    con = sqlite3.connect(folder / "run.db")
+    try:
+        ids = {r[0]: r[1:] for r in con.execute("SELECT id, kind, fitness FROM evaluations")}
+    finally:
+        con.close()
+    trials = {x for cols in rec["/vehicle/0/fitness/total"] if "trial" in cols for x in cols["trial"]}
+    assert trials and all(ids[t][0] == "eval" for t in trials)  # trial = the store's evaluation id
+    # the logged accumulated fitness of each re-flown trial ends at its stored fitness
+    t, total = scalar_series(rec, "/vehicle/0/fitness/total")
+    by_trial: dict[int, float] = {}
+    for cols in rec["/vehicle/0/fitness/total"]:
+        if "trial" in cols:
+            for tr, x in zip(cols["trial"], cols["Scalars:scalars"], strict=True):
+                by_trial[tr] = max(by_trial.get(tr, -np.inf), x[0])
+    for tr, top in by_trial.items():
+        assert top == pytest.approx(ids[tr][1], rel=1e-12), tr
+    assert np.all(np.diff(t) >= 0)  # sim_time offsets: successive flights do not overlap
+
+
+def test_replay_of_stored_trials_reproduces_their_fitness(streamed, tmp_path: Path) -> None:
+    from esm.telemetry.replay import replay_run, select_trials
+
+    folder, _, _ = streamed
+    con = sqlite3.connect(folder / "run.db")
+    try:
+        stage, gen = con.execute("SELECT stage_name, generation FROM evaluations WHERE kind = 'eval' AND flight > 0 "
+                                 "ORDER BY id LIMIT 1").fetchone()  # a generation with re-evaluations
+    finally:
+        con.close()
+    rows, meta = select_trials(folder, generation=gen, stage=stage)
+    assert any(r["flight"] > 0 for r in rows) and len(rows) > 4
+    done = replay_run(folder, rows, meta, None)
+    assert [r.fitness for r in done] == [r["fitness"] for r in rows]  # exactly
+    best, _ = select_trials(folder, best=True)
+    one = best[0]["id"]
+    assert main(["replay", str(folder), "--trial", str(one), "--save", str(tmp_path / "t.rrd")]) == 0
+    rec = read_recording(tmp_path / "t.rrd")
+    _, total = scalar_series(rec, "/vehicle/0/fitness/total")
+    assert total.max() == pytest.approx(best[0]["fitness"], rel=1e-12)
+    assert main(["replay", str(folder), "--trial", "1"]) == 0  # an acceptance flight (other mission)
+
+
+def test_two_replays_give_identical_recordings(streamed, tmp_path: Path) -> None:
+    from esm.telemetry.replay import replay_run, select_trials
+
+    folder, _, _ = streamed
+    rows, meta = select_trials(folder, best=True)
+
+    def record(path: Path) -> dict:
+        stream = rr.RecordingStream("esm-test", recording_id="fixed", send_properties=False)
+        stream.set_log_time_enabled(False)
+        stream.save(str(path))
+        assert all(r.same for r in replay_run(folder, rows, meta, stream))
+        stream.flush()
+        stream.disconnect()
+        return read_recording(path)
+
+    ra, rb = record(tmp_path / "a.rrd"), record(tmp_path / "b.rrd")
+    assert set(ra) == set(rb) and "/vehicle/0/error/h" in ra
+
+    def rows_of(chunks: list) -> list[str]:
+        out = []
+        for cols in chunks:
+            n = len(next(iter(cols.values())))
+            out.extend(repr(sorted((k, v[i]) for k, v in cols.items())) for i in range(n))
+        return sorted(out)
+
+    for entity in ra:
+        assert rows_of(ra[entity]) == rows_of(rb[entity]), entity
+
+
+def test_replay_errors(streamed, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    folder, _, _ = streamed
+    assert main(["replay", str(folder), "--trial", "100000"]) == 2
+    assert "has no trial 100000" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "nothing")]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    assert main(["replay", str(folder), "--generation", "0"]) == 2  # both stages have a generation 0
+    assert "choose one with --stage" in capsys.readouterr().err
+    assert main(["replay", str(folder), "--generation", "999"]) == 2
+    assert "no such generation" in capsys.readouterr().err
+
+
+def test_live_sample_policy_logs_stage_flights_with_store_ids(tmp_path: Path) -> None:
+    mission = make_mission_folder(tmp_path)
+    folder, rrd = tmp_path / "run", tmp_path / "run.rrd"
+    assert main(["run", str(mission), "--seed", "2", "--out", str(folder), "--save", str(rrd), "--quiet",
+                 "--log", "sample:1"]) == 0
+    rec = read_recording(rrd)
+    con = sqlite3.connect(folder / "run.db")
+    try:
+        kinds = dict(con.execute("SELECT id, kind FROM evaluations"))
+        firsts = {r[0] for r in con.execute("SELECT MIN(id) FROM evaluations WHERE kind = 'eval' "
+                                            "GROUP BY stage, generation, flight > 0")}
+    finally:
+        con.close()
+    trials = {x for cols in rec["/vehicle/0/error/h"] if "trial" in cols for x in cols["trial"]}
+    assert trials == firsts  # vehicle 0 of every stage batch (first flights, re-evaluations)
+    assert all(kinds[t] == "eval" for t in trials)
+    assert "/experiment/fitness/best" in rec and "/experiment/best_flight" not in rec
+
+
+def test_default_policy_reflies_only_new_stage_records(streamed, tmp_path: Path) -> None:
+    folder, rrd, summary = streamed  # --log best: every generation
+    every = _texts(read_recording(rrd), "/experiment/best_flight")
+    mission = make_mission_folder(tmp_path)
+    assert main(["run", str(mission), "--seed", "1", "--out", str(tmp_path / "run"), "--save",
+                 str(tmp_path / "d.rrd"), "--quiet"]) == 0  # default: best:new
+    new = _texts(read_recording(tmp_path / "d.rrd"), "/experiment/best_flight")
+    fit = [float(t.split("stored fitness ")[1].split(",")[0]) for t in every]
+    stage = [summary["history"][k]["stage"] for k in range(len(every))]
+    expected, record = [], {}
+    for t, f, s in zip(every, fit, stage, strict=True):
+        if f > record.get(s, -np.inf):
+            record[s] = f
+            expected.append(t)
+    assert new == expected and 2 <= len(new) < len(every)
