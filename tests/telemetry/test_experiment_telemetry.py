@@ -4,6 +4,7 @@ re-flown best flights and replayed trials reproduce their stored fitness exactly
 
 from __future__ import annotations
 
+import itertools
 import json
 import sqlite3
 from pathlib import Path
@@ -39,7 +40,7 @@ def streamed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict
 
 
 def test_generation_stats_equal_the_summary(streamed) -> None:
-    folder, rrd, summary = streamed
+    _, rrd, summary = streamed
     rec = read_recording(rrd)
     paths = {"/experiment/fitness/best", "/experiment/fitness/mean", "/experiment/fitness/worst",
              "/experiment/successes", "/experiment/rates/CR", "/experiment/rates/F", "/experiment/stage",
@@ -78,15 +79,17 @@ def test_best_flight_of_each_generation_is_reflown_with_the_same_fitness(streame
     trials = {x for cols in rec["/vehicle/0/fitness/total"] if "trial" in cols for x in cols["trial"]}
     assert trials and all(ids[t][0] == "eval" for t in trials)  # trial = the store's evaluation id
     # the logged accumulated fitness of each re-flown trial ends at its stored fitness
-    t, total = scalar_series(rec, "/vehicle/0/fitness/total")
     by_trial: dict[int, float] = {}
+    span: dict[int, list[int]] = {}
     for cols in rec["/vehicle/0/fitness/total"]:
         if "trial" in cols:
-            for tr, x in zip(cols["trial"], cols["Scalars:scalars"], strict=True):
+            for tr, x, ns in zip(cols["trial"], cols["Scalars:scalars"], cols["sim_time"], strict=True):
                 by_trial[tr] = max(by_trial.get(tr, -np.inf), x[0])
+                span.setdefault(tr, []).append(ns)
     for tr, top in by_trial.items():
         assert top == pytest.approx(ids[tr][1], rel=1e-12), tr
-    assert np.all(np.diff(t) >= 0)  # sim_time offsets: successive flights do not overlap
+    ranges = sorted((min(v), max(v)) for v in span.values())  # sim_time offsets: flights follow each other
+    assert all(a[1] < b[0] for a, b in itertools.pairwise(ranges))
 
 
 def test_replay_of_stored_trials_reproduces_their_fitness(streamed, tmp_path: Path) -> None:
@@ -173,7 +176,7 @@ def test_live_sample_policy_logs_stage_flights_with_store_ids(tmp_path: Path) ->
 
 
 def test_default_policy_reflies_only_new_stage_records(streamed, tmp_path: Path) -> None:
-    folder, rrd, summary = streamed  # --log best: every generation
+    _, rrd, summary = streamed  # --log best: every generation
     every = _texts(read_recording(rrd), "/experiment/best_flight")
     mission = make_mission_folder(tmp_path)
     assert main(["run", str(mission), "--seed", "1", "--out", str(tmp_path / "run"), "--save",
