@@ -401,7 +401,7 @@ class BatchEngine:
         elif action.score == "stop":
             attempt = self.records[vehicle].attempts[-1]
             if self.commands.scoring[vehicle] and attempt.scored:  # an erroneous attempt stays at 0
-                attempt.fitness = float(v[_I["fitness"], vehicle])
+                self._score(vehicle, attempt)
             self.commands.scoring[vehicle] = False
             v[_I["scoring"], vehicle] = 0.0
         elif action.retries == "increment":
@@ -418,11 +418,17 @@ class BatchEngine:
         attempt.end_s = now
         attempt.outcome = outcome
         attempt.reason = reason
-        if self.commands.scoring[vehicle]:
-            attempt.fitness = float(self.values[_I["fitness"], vehicle])
         if outcome is Outcome.ERRONEOUS:
             attempt.scored = False
             attempt.fitness = 0.0
+        elif self.commands.scoring[vehicle]:
+            self._score(vehicle, attempt)
+
+    def _score(self, vehicle: int, attempt: Attempt) -> None:
+        attempt.fitness = float(self.values[_I["fitness"], vehicle])
+        parts = getattr(self.rig, "fitness_components", None)
+        if parts is not None:
+            attempt.components = parts(vehicle)
 
 
 def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,

@@ -25,6 +25,8 @@ class Attempt:
     reason: str | None = None
     fitness: float = 0.0
     scored: bool = True
+    #: Appendix A component totals (f_p ... f_l) when the rig reports them, else None
+    components: dict[str, float] | None = None
 
     def describe(self) -> str:
         outcome = (self.outcome or Outcome.UNFINISHED).value

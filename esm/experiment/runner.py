@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from esm.control.gains import GAIN_NAMES, LOWER_BOUNDS, UPPER_BOUNDS, gains_to_dict, random_gains
+from esm.engine.records import VehicleRecord
 from esm.errors import EsmError
 from esm.experiment.executors import Executor, LocalExecutor
 from esm.experiment.store import Flight, Key, RunStore, flight_from_record, sha256_file, write_atomic
@@ -151,7 +152,8 @@ class ExperimentRun:
                     "generation": gen,
                     "individual": ind, "flight": flight, "gains": json.dumps(gains[j].tolist()),
                     "cr": _num(meta.get("CR"), j), "f": _num(meta.get("F"), j), "fitness": fl.fitness,
-                    "components": None, "completed": int(fl.completed), "outcome": fl.outcome, "reason": fl.reason,
+                    "components": _components(rec), "completed": int(fl.completed), "outcome": fl.outcome,
+                    "reason": fl.reason,
                     "attempts": len(rec.attempts), "erroneous": fl.erroneous, "final_state": rec.final_state,
                     "seed": seed, "rig_sha256": self.rig_sha, "mission_sha256": loaded.sha256,
                     "sim_s": rec.end_s, "wall_s": wall})
@@ -325,6 +327,12 @@ class ExperimentRun:
                        "mean_F": h["mean_F"]} for h in ck["history"]],
             "history": ck["history"],
         }
+
+
+def _components(rec: VehicleRecord) -> str | None:
+    """JSON of the counted attempt's Appendix A component totals (null when the rig has none)."""
+    res = rec.result
+    return json.dumps(res.components) if res is not None and res.components is not None else None
 
 
 def _reason(f: Flight) -> str:

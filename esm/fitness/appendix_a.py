@@ -36,6 +36,8 @@ DEFAULT_LIMITS.setflags(write=False)
 
 #: number of controller outputs whose saturation is counted by f_l
 N_OUTPUTS = 4
+#: the eight terms of f_cycle (Appendix A), in the order `components` returns them
+COMPONENT_NAMES: tuple[str, ...] = ("f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l")
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
@@ -54,15 +56,15 @@ def wrap(a: float) -> float:
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy")
-def f_cycle(
+def components(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,
     vn: float, ve: float, vv: float, p: float, q: float,
     n_saturated: float, limits: np.ndarray,
-) -> float:
-    """Fitness of one control cycle. Errors are `setpoint - estimate` (yaw not yet wrapped);
-    `err_roll/err_pitch` against the position loop's attitude setpoints; `n_saturated` is how
-    many of the 4 PID outputs exceeded their limit in this cycle."""
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The eight terms of one control cycle, in `COMPONENT_NAMES` order. Errors are
+    `setpoint - estimate` (yaw not yet wrapped); `err_roll/err_pitch` against the position loop's
+    attitude setpoints; `n_saturated` is how many of the 4 PID outputs exceeded their limit."""
     lm = limits
     fp = score(math.sqrt(err_n * err_n + err_e * err_e), lm[L_P], lm[L_PC])
     fh = score(abs(err_h), lm[L_H], lm[L_HC])
@@ -72,6 +74,19 @@ def f_cycle(
     fvv = score(abs(vv), lm[L_VV], lm[L_VVC])
     fw = score(abs(p), lm[L_W], lm[L_WC]) + score(abs(q), lm[L_W], lm[L_WC])
     fl = 1.0 - n_saturated / N_OUTPUTS
+    return fp, fh, fpsi, fa, fvh, fvv, fw, fl
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def f_cycle(
+    err_n: float, err_e: float, err_h: float, err_yaw: float,
+    err_roll: float, err_pitch: float,
+    vn: float, ve: float, vv: float, p: float, q: float,
+    n_saturated: float, limits: np.ndarray,
+) -> float:
+    """Fitness of one control cycle (max 10): the sum of `components`."""
+    fp, fh, fpsi, fa, fvh, fvv, fw, fl = components(err_n, err_e, err_h, err_yaw, err_roll, err_pitch,
+                                                    vn, ve, vv, p, q, n_saturated, limits)
     return fp + fh + fpsi + fa + fvh + fvv + fw + fl
 
 

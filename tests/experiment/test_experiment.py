@@ -68,6 +68,11 @@ def test_run_reaches_a_handover_and_stores_everything(reference: tuple[Path, dic
     con = sqlite3.connect(folder / "run.db")
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert con.execute("SELECT COUNT(*) FROM attempts").fetchone()[0] >= len(rows)
+    # every scored flight keeps its Appendix A component totals, summing to its fitness
+    scored = con.execute("SELECT fitness, components FROM evaluations WHERE fitness IS NOT NULL").fetchall()
+    assert scored and all(c is not None for _, c in scored)
+    for fitness, comps in scored:
+        assert sum(json.loads(comps).values()) == pytest.approx(fitness, rel=1e-9, abs=1e-9)
     con.close()
     # stage 2 started from reseeded copies of the stage-1 best: all within +-25 % of the range
     ck = json.loads((folder / "checkpoint.json").read_text())

@@ -101,3 +101,13 @@ def test_camera_dropout_ends_the_attempt_as_erroneous_and_the_candidate_flies_ag
         if any(a.outcome is Outcome.ERRONEOUS for a in rec.attempts) and rec.final_state == "done":
             assert "retry/recover" in [p for _, p in rec.entered]
             assert rec.result is rec.attempts[-1] and rec.result.scored
+
+
+def test_attempt_keeps_appendix_a_component_totals_that_sum_to_its_fitness() -> None:
+    (rec,) = _fly(OSE, HAND_TUNED[None], seeds=[0])
+    attempt = rec.result
+    assert attempt is not None and attempt.components is not None
+    assert list(attempt.components) == ["f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l"]
+    assert sum(attempt.components.values()) == pytest.approx(attempt.fitness, rel=1e-9)
+    ticks = 60.0 * 250
+    assert attempt.components["f_l"] <= ticks and attempt.components["f_a"] <= 2 * ticks

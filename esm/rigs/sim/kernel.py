@@ -60,12 +60,12 @@ import math
 import numba
 import numpy as np
 
-from esm.fitness.appendix_a import f_cycle
+from esm.fitness.appendix_a import components
 from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 5  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 6  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -474,10 +474,15 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
 
     # ------------------------------------------------------------ fitness (Appendix A)
     if scoring and act != RESET:
-        s[L.S_FITNESS] += f_cycle(
+        terms = components(
             nsp - s[L.S_N_EST], esp - s[L.S_E_EST], hsp - hf, ysp - my,
             s[L.S_ROLL_SP] - mr, s[L.S_PITCH_SP] - mp,
             s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST], s[L.S_P], s[L.S_Q], float(nsat), lim)
+        f = 0.0
+        for k in range(8):
+            s[L.S_FC + k] += terms[k]
+            f += terms[k]
+        s[L.S_FITNESS] += f
     s[L.S_TICKS] += 1.0
     return ev
 

@@ -12,7 +12,7 @@ jitted function's own source file (not on what it calls or reads), so `kernel.py
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 5
+LAYOUT_VERSION = 6
 
 MAX_MOTORS = 8
 
@@ -62,7 +62,10 @@ S_HIST_E = S_HIST_N + 5
 S_HIST_H = S_HIST_E + 5
 S_RING_N = S_HIST_H + 5
 S_RING_E = S_RING_N + RING
-N_STATE = S_RING_E + RING
+# Appendix A component totals of the attempt (accumulated with S_FITNESS, cleared by reset), in
+# the order of esm.fitness.appendix_a.COMPONENT_NAMES
+S_FC = S_RING_E + RING
+N_STATE = S_FC + 8
 
 # ---- truth rows (for logging): NED->NEU converted, like the signals; then this tick's PID
 # outputs (copies of S_D_*), PID outputs at their limit (S_NSAT, f_l) and the 8 motor commands

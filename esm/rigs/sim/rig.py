@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from esm.fitness.appendix_a import DEFAULT_LIMITS, N_LIMITS
+from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent
 from esm.rigs.sim import kernel, pipeline
 from esm.rigs.sim import layout as L
@@ -183,6 +183,10 @@ class SimRig:
             leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, vticks, int(limit_ticks),
             bool(lockstep), self.dt_s, fired, self.events, sample_vehicles, samples, sample_truth)
         return int(ticks), self._decode_events()
+
+    def fitness_components(self, vehicle: int) -> dict[str, float]:
+        """The attempt's Appendix A component totals so far (their sum is the `fitness` signal)."""
+        return {name: float(self.state[L.S_FC + k, vehicle]) for k, name in enumerate(COMPONENT_NAMES)}
 
     # ------------------------------------------------------------------ extras
     def telemetry(self, vehicles: np.ndarray) -> dict[str, np.ndarray]:
