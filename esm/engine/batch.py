@@ -24,7 +24,7 @@ from esm.engine.machine import VehicleModel, build_machine
 from esm.engine.observer import Observer
 from esm.engine.records import Attempt, Outcome, VehicleRecord
 from esm.mission.guards import Guard, compile_guard
-from esm.mission.guardvm import MAX_TERMS, fast_terms
+from esm.mission.guardvm import MAX_TERMS, TERM_WIDTH, fast_terms
 from esm.mission.load import LoadedMission
 from esm.mission.schema import Action, Record, Setpoint
 from esm.mission.tree import Kind, StateTree, TransitionNode, Trigger
@@ -233,13 +233,14 @@ class BatchEngine:
             ranked = sorted((int(plan.rank[leaf, j]), j) for j in range(len(plan.ids)) if plan.applies[leaf, j])
             for r, (_, j) in enumerate(ranked):
                 order[leaf, r] = j
-        fast = np.zeros((len(ops), MAX_TERMS, 4))
+        fast = np.zeros((len(ops), MAX_TERMS, TERM_WIDTH))
         fast_n = np.zeros(len(ops), np.int64)
         for local, (o, a) in enumerate(zip(ops, args, strict=True)):
-            terms = fast_terms(o, a) if event_mask[local] == 0 else None
-            if terms is not None:
+            found = fast_terms(o, a) if event_mask[local] == 0 else None
+            if found is not None:
+                terms, count = found
                 fast[local, : len(terms)] = terms
-                fast_n[local] = len(terms)
+                fast_n[local] = count
         plan.program = (order, np.concatenate(ops) if ops else np.zeros(0, np.int32),
                         np.concatenate(args) if args else np.zeros(0), starts, depth, event_mask, fast, fast_n)
         return plan.program

@@ -107,45 +107,66 @@ def holds_all(ops: np.ndarray, args: np.ndarray, starts: np.ndarray, values: np.
 
 #: at most this many simple terms in a fast program
 MAX_TERMS = 4
+#: columns of a fast term: signal row, abs 0/1, comparison, constant, second signal row or -1
+TERM_WIDTH = 5
 _CMP = {int(Op.GT): 0, int(Op.GE): 1, int(Op.LT): 2, int(Op.LE): 3}
 
 
-def fast_terms(ops: np.ndarray, args: np.ndarray) -> np.ndarray | None:
-    """Recognise `term or term or ...` with each term `[abs(]signal[)] <cmp> constant` — the shape
-    of most termination criteria and of every `after:` timeout — and return its terms as
-    (T, 4) float64 rows (signal row, abs 0/1, comparison 0..3 for > >= < <=, constant), else None.
-    `holds_fast` evaluates them with no stack machine."""
+def fast_terms(ops: np.ndarray, args: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """Recognise the shapes of most criteria and of every `after:` timeout — terms joined all by
+    `or` or all by `and`, each term `[abs(]signal[)] <cmp> constant` or `signal <cmp> signal2 +-
+    constant` — and return (terms (T, TERM_WIDTH) float64, count) with count > 0 for `or`, < 0
+    for `and`; else None. `holds_fast` evaluates them without the stack machine, with the same
+    IEEE results (`s2 - c` is computed as `s2 + (-c)`, which is exact)."""
     ops_l, args_l = [int(o) for o in ops], [float(a) for a in args]
-    terms: list[tuple[float, float, float, float]] = []
+    terms: list[tuple[float, float, float, float, float]] = []
+    joins: list[int] = []
     k = 0
     while k < len(ops_l):
-        if ops_l[k] == _OR and len(terms) >= 2:
+        if ops_l[k] in (_OR, _AND) and len(terms) >= 2:
+            joins.append(ops_l[k])
             k += 1
             continue
-        if ops_l[k] != _S:
+        term, k = _term(ops_l, args_l, k)
+        if term is None:
             return None
-        sig, k = args_l[k], k + 1
-        use_abs = k < len(ops_l) and ops_l[k] == _ABS
-        k += int(use_abs)
-        if k + 1 >= len(ops_l) or ops_l[k] != _C or ops_l[k + 1] not in _CMP:
+        terms.append(term)
+        if len(terms) > 1 and (k >= len(ops_l) or ops_l[k] not in (_OR, _AND)):
             return None
-        terms.append((sig, float(use_abs), float(_CMP[ops_l[k + 1]]), args_l[k]))
-        k += 2
-        if len(terms) > 1 and (k >= len(ops_l) or ops_l[k] != _OR):
-            return None
-    if not terms or len(terms) > MAX_TERMS or ops_l.count(_OR) != len(terms) - 1:
+    if not terms or len(terms) > MAX_TERMS or len(joins) != len(terms) - 1 or len(set(joins)) > 1:
         return None
-    return np.array(terms, dtype=np.float64)
+    sign = -1 if joins and joins[0] == _AND else 1
+    return np.array(terms, dtype=np.float64), sign * len(terms)
+
+
+def _term(ops: list[int], args: list[float], k: int) -> tuple[tuple[float, float, float, float, float] | None, int]:
+    if k >= len(ops) or ops[k] != _S:
+        return None, k
+    sig, k = args[k], k + 1
+    if k + 3 < len(ops) + 1 and k + 2 < len(ops) and ops[k] == _S and ops[k + 1] == _C \
+            and ops[k + 2] in (_ADD, _SUB) and k + 3 < len(ops) and ops[k + 3] in _CMP:
+        const = args[k + 1] if ops[k + 2] == _ADD else -args[k + 1]
+        return (sig, 0.0, float(_CMP[ops[k + 3]]), const, args[k]), k + 4
+    use_abs = k < len(ops) and ops[k] == _ABS
+    k += int(use_abs)
+    if k + 1 >= len(ops) or ops[k] != _C or ops[k + 1] not in _CMP:
+        return None, k
+    return (sig, float(use_abs), float(_CMP[ops[k + 1]]), args[k], -1.0), k + 2
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def holds_fast(terms: np.ndarray, count: int, values: np.ndarray, col: int) -> bool:
-    """`terms: (MAX_TERMS, 4)` from `fast_terms`; true when any of the first `count` holds."""
-    for j in range(count):
+    """`terms: (MAX_TERMS, TERM_WIDTH)` from `fast_terms`; `count` > 0: any of the first `count`
+    terms holds; < 0: all of the first `-count` hold."""
+    conj = count < 0
+    m = -count if conj else count
+    for j in range(m):
         x = values[int(terms[j, 0]), col]
         if terms[j, 1] != 0.0:
             x = abs(x)
         c = terms[j, 3]
+        if terms[j, 4] >= 0.0:
+            c = values[int(terms[j, 4]), col] + c
         cmp = terms[j, 2]
         if cmp == 0.0:
             ok = x > c
@@ -155,6 +176,8 @@ def holds_fast(terms: np.ndarray, count: int, values: np.ndarray, col: int) -> b
             ok = x < c
         else:
             ok = x <= c
-        if ok:
+        if ok and not conj:
             return True
-    return False
+        if not ok and conj:
+            return False
+    return conj

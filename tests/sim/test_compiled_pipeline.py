@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from esm.control.gains import HAND_TUNED, random_gains
 from esm.engine.batch import BatchEngine
 from esm.mission.guards import compile_guard
-from esm.mission.guardvm import MAX_TERMS, fast_terms, holds_fast
+from esm.mission.guardvm import MAX_TERMS, TERM_WIDTH, fast_terms, holds_fast
 from esm.mission.load import load_mission
 from esm.rigs.profiles import open_rig
 from esm.signals import INDEX, N_SIGNALS
@@ -70,25 +70,40 @@ def test_compiled_pipeline_matches_the_python_engine(mission: str, stage: str | 
     assert np.array_equal(np.concatenate(slow_obs.h), np.concatenate(lock_obs.h))
 
 
-_SIMPLE = st.tuples(st.sampled_from(["h", "roll", "vn", "current", "t_state"]), st.booleans(),
+_SIGNALS = ["h", "roll", "vn", "current", "t_state", "tether_length"]
+_UNITS = {"h": "m", "roll": "rad", "vn": "m/s", "current": "A", "t_state": "s", "tether_length": "m"}
+_SIMPLE = st.tuples(st.sampled_from(_SIGNALS[:5]), st.sampled_from(["", "abs", "rel"]),
                     st.sampled_from([">", ">=", "<", "<="]), st.floats(-5, 5, allow_nan=False))
-_UNITS = {"h": "m", "roll": "rad", "vn": "m/s", "current": "A", "t_state": "s"}
 
 
-@settings(max_examples=150, deadline=None)
-@given(terms=st.lists(_SIMPLE, min_size=1, max_size=MAX_TERMS),
-       values=st.lists(st.floats(-6, 6, allow_nan=False), min_size=5, max_size=5))
-def test_fast_disjunctions_agree_with_the_guard(terms, values) -> None:
-    text = " or ".join(f"{'abs(' if a else ''}{s}{')' if a else ''} {op} {c!r} {_UNITS[s]}"
-                       for s, a, op, c in terms)
-    guard = compile_guard(text)
+def _term(sig: str, form: str, op: str, c: float) -> str:
+    if form == "abs":
+        return f"abs({sig}) {op} {c!r} {_UNITS[sig]}"
+    if form == "rel" and _UNITS[sig] == "m":  # signal against another signal of its dimension
+        return f"{sig} {op} tether_length {'+' if c >= 0 else '-'} {abs(c)!r} m"
+    return f"{sig} {op} {c!r} {_UNITS[sig]}"
+
+
+@settings(max_examples=200, deadline=None)
+@given(terms=st.lists(_SIMPLE, min_size=1, max_size=MAX_TERMS), join=st.sampled_from([" or ", " and "]),
+       values=st.lists(st.floats(-6, 6, allow_nan=False), min_size=6, max_size=6))
+def test_fast_terms_agree_with_the_guard(terms, join, values) -> None:
+    guard = compile_guard(join.join(_term(*t) for t in terms))
     found = fast_terms(guard.ops, guard.args)
     table = np.zeros((N_SIGNALS, 1))
-    for name, value in zip(_UNITS, values, strict=True):
+    for name, value in zip(_SIGNALS, values, strict=True):
         table[INDEX[name], 0] = value
     expected = bool(guard.evaluate(table)[0])
     if found is None:  # folded to a constant or another shape: the stack machine handles it
         return
-    padded = np.zeros((MAX_TERMS, 4))
-    padded[: len(found)] = found
-    assert holds_fast(padded, len(found), table, 0) == expected
+    rows, count = found
+    padded = np.zeros((MAX_TERMS, TERM_WIDTH))
+    padded[: len(rows)] = rows
+    assert holds_fast(padded, count, table, 0) == expected
+
+
+def test_paper_criteria_and_timeouts_take_the_fast_path() -> None:
+    for text in ("abs(roll) > 60 deg", "t_state >= 10.0 s", "abs(vn) > 50 cm/s or abs(ve) > 50 cm/s",
+                 "tether_distance > tether_length - 1 cm", "t_state > 5 s and h < 3 cm", "current > 20 A"):
+        guard = compile_guard(text)
+        assert fast_terms(guard.ops, guard.args) is not None, text

@@ -25,7 +25,7 @@ from esm.signals import INDEX
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 6
+LAYOUT_VERSION = 6  # pipeline code revision 2
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -41,48 +41,59 @@ def _wrap(x: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _vehicle_tick(buf: np.ndarray, i: int, t: float, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
-                  motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, activity: np.ndarray,
-                  scoring: np.ndarray, values: np.ndarray, target: np.ndarray, slew: np.ndarray,
-                  entered_at: np.ndarray, attempt_start: np.ndarray, leaf: np.ndarray, order: np.ndarray,
-                  ops: np.ndarray, args: np.ndarray, starts: np.ndarray, depth: np.ndarray,
-                  event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray, wcmd: np.ndarray,
-                  stack: np.ndarray, alpha: float, a_t: float, b_t: float) -> tuple[int, int]:
-    """One tick of vehicle i at engine time t: physics, engine rows, guards in precedence order.
-    Returns (local id of the transition that holds or -1, event bits)."""
-    ev = _tick(buf, rng, i, gains[i], params, motors, limits, activity[i], values[_NSP, i],
-               values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], scoring[i], wcmd,
-               alpha, a_t, b_t)
-    _write_signals(buf, i, rows, values)
-    values[_T_MISSION, i] = t
-    values[_T_ATTEMPT, i] = t - attempt_start[i]
-    for r in range(4):  # rate-limited setpoint towards the target
-        step = target[r, i] - values[_NSP + r, i]
-        if r == 3:
-            step = _wrap(step)
-        step = min(max(step, -slew[r]), slew[r])
-        values[_NSP + r, i] += step
-    values[_YSP, i] = _wrap(values[_YSP, i])
-    for r in range(3):
-        values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
-    values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
-    values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, dt: float, rng: np.ndarray,
+                     gains: np.ndarray, params: np.ndarray, motors: np.ndarray, limits: np.ndarray,
+                     rows: np.ndarray, activity: np.ndarray, scoring: np.ndarray, values: np.ndarray,
+                     target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
+                     leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
+                     depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray,
+                     wcmd: np.ndarray, stack: np.ndarray, alpha: float, a_t: float,
+                     b_t: float) -> tuple[int, int]:
+    """Up to `n_ticks` ticks of vehicle i (state `buf`): physics, engine rows, guards in
+    precedence order; stops after the first tick in which a transition holds or an event is
+    raised. Advances `vticks[i]`. Returns (local id of the transition that holds or -1, event
+    bits of the last tick). The tick loop lives here so that a whole run between two events is
+    one call (a call per tick with this many arrays costs as much as the physics)."""
     lf = leaf[i]
-    for r in range(order.shape[1]):
-        p = order[lf, r]
-        if p < 0:
-            break
-        if event_mask[p] != 0:
-            ok = (ev & event_mask[p]) != 0
-        else:
-            values[_T_STATE, i] = t + _EPS_S - entered_at[i, depth[p]]
-            if fast_n[p] > 0:
-                ok = holds_fast(fast[p], fast_n[p], values, i)
+    act = activity[i]
+    sc = scoring[i]
+    g = gains[i]
+    for _ in range(n_ticks):
+        t = (vticks[i] + 1) * dt
+        ev = _tick(buf, rng, i, g, params, motors, limits, act, values[_NSP, i],
+                   values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], sc, wcmd, alpha, a_t, b_t)
+        vticks[i] += 1
+        _write_signals(buf, i, rows, values)
+        values[_T_MISSION, i] = t
+        values[_T_ATTEMPT, i] = t - attempt_start[i]
+        for r in range(4):  # rate-limited setpoint towards the target
+            step = target[r, i] - values[_NSP + r, i]
+            if r == 3:
+                step = _wrap(step)
+            step = min(max(step, -slew[r]), slew[r])
+            values[_NSP + r, i] += step
+        values[_YSP, i] = _wrap(values[_YSP, i])
+        for r in range(3):
+            values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
+        values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
+        values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+        for r in range(order.shape[1]):
+            p = order[lf, r]
+            if p < 0:
+                break
+            if event_mask[p] != 0:
+                ok = (ev & event_mask[p]) != 0
             else:
-                ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
-        if ok:
-            return p, ev
-    return -1, ev
+                values[_T_STATE, i] = t + _EPS_S - entered_at[i, depth[p]]
+                if fast_n[p] != 0:
+                    ok = holds_fast(fast[p], fast_n[p], values, i)
+                else:
+                    ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
+            if ok:
+                return p, ev
+        if ev != 0:
+            return -1, ev
+    return -1, 0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -101,8 +112,8 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
     target: (4, N) waypoint target; slew: (4,) max setpoint step per tick; entered_at: (N, D) [s];
     leaf: (N,) current leaf index; order: (n_leaves, P) local program ids in precedence order,
     -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
-    event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, 4) and
-    fast_n: (P,) the programs that are plain disjunctions of comparisons (`guardvm.fast_terms`;
+    event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, TERM_WIDTH)
+    and fast_n: (P,) programs that are plain `or`/`and` of comparisons (`guardvm.fast_terms`;
     fast_n = 0: use the stack machine); vticks: (N,) ticks each vehicle has done (updated).
 
     lockstep: every vehicle advances tick by tick and the call ends after the first tick in which
@@ -128,12 +139,10 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
             for i in range(n):
                 if not running[i]:
                     continue
-                t = (vticks[i] + 1) * dt
-                hit, ev = _vehicle_tick(bufs[i], i, t, rng, gains, params, motors, limits, rows, activity,
-                                        scoring, values, target, slew, entered_at, attempt_start, leaf, order,
-                                        ops, args, starts, depth, event_mask, fast, fast_n, wcmd, stack,
-                                        alpha, a_t, b_t)
-                vticks[i] += 1
+                hit, ev = _advance_vehicle(bufs[i], i, 1, vticks, dt, rng, gains, params, motors, limits, rows,
+                                           activity, scoring, values, target, slew, entered_at, attempt_start,
+                                           leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, wcmd,
+                                           stack, alpha, a_t, b_t)
                 if hit >= 0 or ev != 0:
                     fired[i] = hit
                     raised[i] = ev
@@ -152,19 +161,13 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
         for i in range(n):
             if not running[i]:
                 continue
-            buf = bufs[i]
             start = vticks[i]
-            while vticks[i] < limit_ticks:
-                t = (vticks[i] + 1) * dt
-                hit, ev = _vehicle_tick(buf, i, t, rng, gains, params, motors, limits, rows, activity,
-                                        scoring, values, target, slew, entered_at, attempt_start, leaf, order,
-                                        ops, args, starts, depth, event_mask, fast, fast_n, wcmd, stack,
-                                        alpha, a_t, b_t)
-                vticks[i] += 1
-                if hit >= 0 or ev != 0:
-                    fired[i] = hit
-                    raised[i] = ev
-                    break
+            hit, ev = _advance_vehicle(bufs[i], i, limit_ticks - start, vticks, dt, rng, gains, params, motors,
+                                       limits, rows, activity, scoring, values, target, slew, entered_at,
+                                       attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast,
+                                       fast_n, wcmd, stack, alpha, a_t, b_t)
+            fired[i] = hit
+            raised[i] = ev
             done = max(done, vticks[i] - start)
     for i in range(n):
         for s in range(bufs.shape[1]):
