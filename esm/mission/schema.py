@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 
+from esm.quantity import quantity
 from esm.rigs.base import Activity
 from esm.units import (
     ANGLE,
@@ -22,43 +23,19 @@ from esm.units import (
     LENGTH,
     TIME,
     VELOCITY,
-    Dimension,
     UnitError,
-    parse_quantity,
     parse_unit,
 )
 
-_QUANTITY_PATTERN = r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*\S.*$"
-
-
-def _quantity(dim: Dimension, example: str, *, positive: bool = False) -> Any:
-    def parse(value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, str | int | float):
-            raise ValueError(f"expected a quantity such as '{example}', got {value!r}")
-        if isinstance(value, int | float) and value != 0:
-            raise ValueError(f"{value!r} has no unit; write e.g. '{value} {example.split()[-1]}'")
-        try:
-            q = parse_quantity(value, dim) if not isinstance(value, int | float) else None
-        except UnitError as exc:
-            raise ValueError(str(exc)) from None
-        number = q.value if q else 0.0
-        if positive and number <= 0:
-            raise ValueError(f"must be greater than zero, got {value!r}")
-        return number
-
-    schema = {"type": "string", "pattern": _QUANTITY_PATTERN, "examples": [example]}
-    return Annotated[float, BeforeValidator(parse), WithJsonSchema(schema)]
-
-
-Duration = _quantity(TIME, "10 s", positive=True)
-Length = _quantity(LENGTH, "22 cm")
-PositiveLength = _quantity(LENGTH, "22 cm", positive=True)
-Speed = _quantity(VELOCITY, "0.1 m/s", positive=True)
-AngularRate = _quantity(ANGULAR_RATE, "30 deg/s", positive=True)
-Angle = _quantity(ANGLE, "15 deg", positive=True)
-Rate = _quantity(FREQUENCY, "250 Hz", positive=True)
-Fraction = _quantity(DIMENSIONLESS, "25 %", positive=True)
-Current = _quantity(CURRENT, "20 A", positive=True)
+Duration = quantity(TIME, "10 s", positive=True)
+Length = quantity(LENGTH, "22 cm")
+PositiveLength = quantity(LENGTH, "22 cm", positive=True)
+Speed = quantity(VELOCITY, "0.1 m/s", positive=True)
+AngularRate = quantity(ANGULAR_RATE, "30 deg/s", positive=True)
+Angle = quantity(ANGLE, "15 deg", positive=True)
+Rate = quantity(FREQUENCY, "250 Hz", positive=True)
+Fraction = quantity(DIMENSIONLESS, "25 %", positive=True)
+Current = quantity(CURRENT, "20 A", positive=True)
 
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$", max_length=64)]
 RigName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$", max_length=64)]
@@ -213,7 +190,7 @@ class Setpoint(Strict):
     n: Length = 0.0
     e: Length = 0.0
     h: Length = 0.0
-    yaw: _quantity(ANGLE, "40 deg") = 0.0  # type: ignore[valid-type]
+    yaw: quantity(ANGLE, "40 deg") = 0.0  # type: ignore[valid-type]
 
 
 class Action(Strict):

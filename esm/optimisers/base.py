@@ -74,6 +74,21 @@ def fitter(child: np.ndarray, parent: np.ndarray) -> np.ndarray:
     return ~np.isnan(child) & (np.isnan(parent) | (child > parent))
 
 
+def keep_fitter(x: np.ndarray, fit: np.ndarray, candidates: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+    """One-to-one selection in place: slot i takes candidate i when it is strictly fitter (NaN
+    never wins). x: (n, 18), fit: (n,), candidates: (n, 18), fitness: (n,). Returns (n,) bool."""
+    win = fitter(fitness, fit)
+    x[win] = candidates[win]
+    fit[win] = fitness[win]
+    return win
+
+
+def without_rates(x: np.ndarray, fit: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """`population()` of an optimiser whose individuals carry no CR/F (reported as NaN)."""
+    nan = np.full(len(fit), np.nan)
+    return x.copy(), fit.copy(), {"CR": nan, "F": nan.copy()}
+
+
 def as_list(a: np.ndarray) -> list:
     """Array -> nested lists with NaN as None (JSON has no NaN)."""
     return np.where(np.isnan(a), None, a).tolist() if np.asarray(a).dtype.kind == "f" else np.asarray(a).tolist()

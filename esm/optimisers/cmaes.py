@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from esm.optimisers.base import Ask, as_list, fitter, from_list
+from esm.optimisers.base import Ask, as_list, from_list, keep_fitter, without_rates
 
 
 def _import_cma() -> Any:
@@ -89,15 +89,12 @@ class CMAES:
         worst = np.nanmin(fitness) if np.isfinite(fitness).any() else 0.0
         self.es.tell(self._pending, (-np.where(np.isnan(fitness), worst, fitness)).tolist())
         gains = self.lower + np.clip(np.array(self._pending), 0.0, 1.0) * self._span()
-        win = fitter(fitness, self.fit)
-        self.x[win] = gains[win]
-        self.fit[win] = fitness[win]
+        win = keep_fitter(self.x, self.fit, gains, fitness)
         self._pending = None
         return win
 
     def population(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        nan = np.full(self.n, np.nan)
-        return self.x.copy(), self.fit.copy(), {"CR": nan, "F": nan.copy()}
+        return without_rates(self.x, self.fit)
 
     def state(self) -> dict[str, Any]:
         blob = base64.b64encode(pickle.dumps((self.es, self._pending))).decode()

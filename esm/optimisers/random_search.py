@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from esm.optimisers.base import Ask, as_list, fitter, from_list, rng_from_state, rng_state
+from esm.optimisers.base import Ask, as_list, from_list, keep_fitter, rng_from_state, rng_state, without_rates
 
 
 class RandomSearch:
@@ -40,15 +40,12 @@ class RandomSearch:
         if self._pending is None:
             raise RuntimeError("random: tell() without a pending ask()")
         fitness = np.asarray(fitness, dtype=np.float64)
-        win = fitter(fitness, self.fit)
-        self.x[win] = self._pending[win]
-        self.fit[win] = fitness[win]
+        win = keep_fitter(self.x, self.fit, self._pending, fitness)
         self._pending = None
         return win
 
     def population(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        nan = np.full(self.n, np.nan)
-        return self.x.copy(), self.fit.copy(), {"CR": nan, "F": nan.copy()}
+        return without_rates(self.x, self.fit)
 
     def state(self) -> dict[str, Any]:
         return {"name": self.name, "lower": self.lower.tolist(), "upper": self.upper.tolist(), "n": self.n,

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from esm.errors import EsmError, Problem, did_you_mean
+from esm.quantity import quantity
 from esm.rigs.sim import layout as L
 from esm.units import (
     ACCELERATION,
@@ -30,38 +31,24 @@ from esm.units import (
     MASS,
     TIME,
     VELOCITY,
-    Dimension,
-    parse_quantity,
 )
 
-
-def _q(dim: Dimension) -> BeforeValidator:
-    def parse(v: Any) -> float:
-        if isinstance(v, int | float) and not isinstance(v, bool) and dim.dimensionless:
-            return float(v)
-        if isinstance(v, int | float) and not isinstance(v, bool) and v == 0:
-            return 0.0
-        return parse_quantity(v, dim).value
-
-    return BeforeValidator(parse)
-
-
-Length = Annotated[float, _q(LENGTH)]
-Mass = Annotated[float, _q(MASS)]
-Time = Annotated[float, _q(TIME)]
-Angle = Annotated[float, _q(ANGLE)]
-Rate = Annotated[float, _q(ANGULAR_RATE)]
-Speed = Annotated[float, _q(VELOCITY)]
-Accel = Annotated[float, _q(ACCELERATION)]
-Current = Annotated[float, _q(CURRENT)]
-Freq = Annotated[float, _q(FREQUENCY)]
-Ratio = Annotated[float, _q(DIMENSIONLESS)]
-Inertia = Annotated[float, _q(MASS * LENGTH**2)]
-ThrustCoef = Annotated[float, _q(FORCE * TIME**2 / ANGLE**2)]
-TorqueCoef = Annotated[float, _q(FORCE * LENGTH * TIME**2 / ANGLE**2)]
-LinDrag = Annotated[float, _q(FORCE / VELOCITY)]
-QuadDrag = Annotated[float, _q(FORCE / VELOCITY**2)]
-RotDrag = Annotated[float, _q(FORCE * LENGTH / ANGULAR_RATE)]
+Length = quantity(LENGTH)
+Mass = quantity(MASS)
+Time = quantity(TIME)
+Angle = quantity(ANGLE)
+Rate = quantity(ANGULAR_RATE)
+Speed = quantity(VELOCITY)
+Accel = quantity(ACCELERATION)
+Current = quantity(CURRENT)
+Freq = quantity(FREQUENCY)
+Ratio = quantity(DIMENSIONLESS)
+Inertia = quantity(MASS * LENGTH**2)
+ThrustCoef = quantity(FORCE * TIME**2 / ANGLE**2)
+TorqueCoef = quantity(FORCE * LENGTH * TIME**2 / ANGLE**2)
+LinDrag = quantity(FORCE / VELOCITY)
+QuadDrag = quantity(FORCE / VELOCITY**2)
+RotDrag = quantity(FORCE * LENGTH / ANGULAR_RATE)
 
 
 class _M(BaseModel):
