@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from esm.engine.clock import Clock, SimClock
-from esm.engine.machine import VehicleModel, build_machine
+from esm.engine.machine import borrow_machine, return_machine
 from esm.engine.observer import Observer
 from esm.engine.records import Attempt, Outcome, VehicleRecord
-from esm.mission.guards import Guard, compile_guard
+from esm.mission.guards import Guard, compiled_guard
 from esm.mission.guardvm import MAX_TERMS, TERM_WIDTH, fast_terms
 from esm.mission.load import LoadedMission
 from esm.mission.schema import Action, Record, Setpoint
@@ -88,13 +88,12 @@ class BatchEngine:
         rig.configure_stage(tether.length, tether.attach_below_centre, limits)
 
         self.transitions: list[TransitionNode] = [t for s in self.tree.states.values() for t in s.transitions]
-        cache: dict[str, Guard] = {}
         self._guards: list[Guard | None] = []
         for tr in self.transitions:
             if tr.guard is None or tr.trigger is Trigger.ON:
                 self._guards.append(None)
             else:
-                self._guards.append(cache.get(tr.guard) or cache.setdefault(tr.guard, compile_guard(tr.guard)))
+                self._guards.append(compiled_guard(tr.guard))
         self.leaves = self.tree.leaves
         self._leaf_id = {p: i for i, p in enumerate(self.leaves)}
         g_count = len(self.transitions)
@@ -125,8 +124,8 @@ class BatchEngine:
         self._events = {name: np.zeros(n, bool) for name in {t.event for t in self.transitions if t.event}}
         self._raised: list[str] = []
         self.records = [VehicleRecord(v) for v in range(n)]
-        self.models = [VehicleModel(v) for v in range(n)]
-        self.machine = build_machine(self.tree, self.transitions, self.models, self._on_enter, self._on_exit)
+        self.machine, self.models, self._hooks = borrow_machine(self.tree, self.transitions, n, self._on_enter,
+                                                                self._on_exit)
         self.ticks = 0
         self.transitions_fired = 0
         self.observers = list(observers)
@@ -253,6 +252,7 @@ class BatchEngine:
             rec.end_s = self._now(v)
         for obs in self.observers:
             obs.on_finish(self)
+        return_machine(self.tree, self.machine, self.models, self._hooks)
 
     # -- one tick --------------------------------------------------------------------------------
 

@@ -40,16 +40,49 @@ class VehicleModel:
 Hook = Callable[[int, str], None]
 
 
+class Hooks:
+    """Where a machine's state callbacks go; rebound to each engine that borrows the machine."""
+
+    def __init__(self, on_enter: Hook, on_exit: Hook):
+        self.on_enter, self.on_exit = on_enter, on_exit
+
+
+_POOL: dict[tuple[int, int], list[tuple[StateTree, EsmMachine, list[VehicleModel], Hooks]]] = {}
+
+
+def borrow_machine(tree: StateTree, transitions: list[TransitionNode], n: int, on_enter: Hook,
+                   on_exit: Hook) -> tuple[EsmMachine, list[VehicleModel], Hooks]:
+    """A machine with `n` models in BOOT for `tree`, reused across batches of the same tree and
+    size (building one costs ~10 ms for 20 models: `transitions` binds every trigger to every
+    model). Give it back with `return_machine` when the batch has ended."""
+    free = _POOL.get((id(tree), n))
+    while free:
+        owner, machine, models, hooks = free.pop()
+        if owner is tree:
+            hooks.on_enter, hooks.on_exit = on_enter, on_exit
+            for model in models:
+                model.state = BOOT
+            return machine, models, hooks
+    models = [VehicleModel(v) for v in range(n)]
+    hooks = Hooks(on_enter, on_exit)
+    machine = build_machine(tree, transitions, models, hooks)
+    return machine, models, hooks
+
+
+def return_machine(tree: StateTree, machine: EsmMachine, models: list[VehicleModel], hooks: Hooks) -> None:
+    _POOL.setdefault((id(tree), len(models)), []).append((tree, machine, models, hooks))
+
+
 def build_machine(tree: StateTree, transitions: list[TransitionNode], models: list[VehicleModel],
-                  on_enter: Hook, on_exit: Hook) -> EsmMachine:
+                  hooks: Hooks) -> EsmMachine:
     """`transitions[g]` becomes trigger `t<g>` from its owner to its target."""
 
     def config(path: str) -> dict[str, Any]:
         node = tree.states[path]
         cfg: dict[str, Any] = {
             "name": node.name,
-            "on_enter": [lambda ev, p=path: on_enter(ev.model.index, p)],
-            "on_exit": [lambda ev, p=path: on_exit(ev.model.index, p)],
+            "on_enter": [lambda ev, p=path: hooks.on_enter(ev.model.index, p)],
+            "on_exit": [lambda ev, p=path: hooks.on_exit(ev.model.index, p)],
         }
         if node.kind is Kind.COMPOUND:
             cfg["children"] = [config(c) for c in node.children]

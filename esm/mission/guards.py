@@ -21,6 +21,7 @@ silenced (np.errstate) only in guards that contain `/`, `*`, `sqrt` or `wrap`.
 from __future__ import annotations
 
 import ast
+import functools
 import io
 import keyword
 import tokenize
@@ -566,6 +567,13 @@ def compile_guard(text: str, vocabulary: Mapping[str, Dimension] | None = None,
     ops_a, args_a = np.array(ops, dtype=np.int32), np.array(args, dtype=np.float64)
     ops_a.flags.writeable = args_a.flags.writeable = False
     return Guard(text, frozenset(checker.read), ops_a, args_a, fn)
+
+
+@functools.lru_cache(maxsize=4096)
+def compiled_guard(text: str) -> Guard:
+    """`compile_guard(text)` with the default vocabulary, cached: a Guard is immutable (its arrays
+    are read-only), so engines share them instead of parsing a mission's guards per batch."""
+    return compile_guard(text)
 
 
 def evaluate_program(ops: np.ndarray, args: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ of the file(s) with `file:line:column field: message`.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import types
@@ -34,7 +35,7 @@ class LoadedMission:
     trees: dict[str, StateTree]
     files: tuple[Path, ...]
 
-    @property
+    @functools.cached_property
     def sha256(self) -> str:
         """Hash of the resolved mission (what actually runs), stable across formatting changes."""
         text = json.dumps(self.mission.model_dump(mode="json", by_alias=True), sort_keys=True)
