@@ -245,7 +245,7 @@ class BatchEngine:
         return plan.program
 
     def finish(self) -> None:
-        for v in np.flatnonzero(self.running):
+        for v in np.flatnonzero(self.running).tolist():
             rec = self.records[v]
             if rec.attempts and rec.attempts[-1].outcome is None:
                 self._close_attempt(v, Outcome.UNFINISHED, "max_duration")
@@ -301,12 +301,16 @@ class BatchEngine:
         if plan is None:
             rank = self._rank[list(occupied)] if occupied else self._rank[:0]
             ids = np.flatnonzero((rank < _BIG).any(0)) if occupied else np.zeros(0, np.int64)
-            plain, timed, events = [], {}, []
+            plain: list[tuple[int, Guard]] = []
+            timed: dict[int, list[tuple[int, Guard]]] = {}
+            events: list[tuple[int, str]] = []
             for local, g in enumerate(ids):
                 tr, guard = self.transitions[g], self._guards[g]
                 if tr.trigger is Trigger.ON:
-                    events.append((local, tr.event))
-                elif "t_state" in guard.signals:
+                    events.append((local, tr.event or ""))
+                    continue
+                assert guard is not None
+                if "t_state" in guard.signals:
                     timed.setdefault(self._owner_depth[g], []).append((local, guard))
                 else:
                     plain.append((local, guard))

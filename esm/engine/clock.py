@@ -13,7 +13,11 @@ from typing import Protocol
 
 class Clock(Protocol):
     dt_s: float
-    now_s: float
+    ticks: int
+
+    @property
+    def now_s(self) -> float:
+        """Engine time [s]."""
 
     def tick(self) -> float:
         """Advance one control period; return the new engine time [s]."""

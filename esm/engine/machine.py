@@ -29,6 +29,8 @@ class EsmMachine(HierarchicalMachine):
 class VehicleModel:
     """The per-vehicle model object; `state` is maintained by `transitions`."""
 
+    trigger: Callable[[str], bool]  # bound by `transitions` when the model joins the machine
+
     def __init__(self, index: int):
         self.index = index
         self.state = BOOT

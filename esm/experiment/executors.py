@@ -28,7 +28,9 @@ from esm.errors import EsmError
 
 
 class Executor(Protocol):
-    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]: ...
+    def evaluate(self, mission: Path, stage: str, gains: np.ndarray, seeds: np.ndarray) -> list[VehicleRecord]:
+        """Fly one flight per row of `gains` (seeds: (M,)). Executors whose `accepts_observers`
+        is true also take `observers=` (engine observers for live telemetry)."""
 
     def close(self) -> None: ...
 

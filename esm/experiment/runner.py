@@ -138,7 +138,8 @@ class ExperimentRun:
                 observers = self.telemetry.flight_observers(self.executor, ids, self._cum_gen)
             t0 = time.perf_counter()
             if observers:
-                records = self.executor.evaluate(path, stage, gains[missing], seeds, observers=observers)
+                records = self.executor.evaluate(  # type: ignore[call-arg]
+                    path, stage, gains[missing], seeds, observers=observers)
                 self.telemetry.flights_done(records)
             else:
                 records = self.executor.evaluate(path, stage, gains[missing], seeds)

@@ -128,5 +128,5 @@ def components_np(
 
 def f_cycle_np(*args: np.ndarray, limits: np.ndarray = DEFAULT_LIMITS) -> np.ndarray:
     """Vectorised `f_cycle` (same positional arguments, arrays)."""
-    parts = components_np(*args, limits=limits)
+    parts = components_np(*args, limits=limits)  # type: ignore[misc]
     return sum(parts.values())  # type: ignore[return-value]

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 
-from esm.quantity import quantity
+from esm.quantity import Quantity
 from esm.rigs.base import Activity
 from esm.units import (
     ANGLE,
@@ -27,15 +27,15 @@ from esm.units import (
     parse_unit,
 )
 
-Duration = quantity(TIME, "10 s", positive=True)
-Length = quantity(LENGTH, "22 cm")
-PositiveLength = quantity(LENGTH, "22 cm", positive=True)
-Speed = quantity(VELOCITY, "0.1 m/s", positive=True)
-AngularRate = quantity(ANGULAR_RATE, "30 deg/s", positive=True)
-Angle = quantity(ANGLE, "15 deg", positive=True)
-Rate = quantity(FREQUENCY, "250 Hz", positive=True)
-Fraction = quantity(DIMENSIONLESS, "25 %", positive=True)
-Current = quantity(CURRENT, "20 A", positive=True)
+Duration = Annotated[float, Quantity(TIME, "10 s", positive=True)]
+Length = Annotated[float, Quantity(LENGTH, "22 cm")]
+PositiveLength = Annotated[float, Quantity(LENGTH, "22 cm", positive=True)]
+Speed = Annotated[float, Quantity(VELOCITY, "0.1 m/s", positive=True)]
+AngularRate = Annotated[float, Quantity(ANGULAR_RATE, "30 deg/s", positive=True)]
+Angle = Annotated[float, Quantity(ANGLE, "15 deg", positive=True)]
+Rate = Annotated[float, Quantity(FREQUENCY, "250 Hz", positive=True)]
+Fraction = Annotated[float, Quantity(DIMENSIONLESS, "25 %", positive=True)]
+Current = Annotated[float, Quantity(CURRENT, "20 A", positive=True)]
 
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]*$", max_length=64)]
 RigName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$", max_length=64)]
@@ -190,7 +190,7 @@ class Setpoint(Strict):
     n: Length = 0.0
     e: Length = 0.0
     h: Length = 0.0
-    yaw: quantity(ANGLE, "40 deg") = 0.0  # type: ignore[valid-type]
+    yaw: Annotated[float, Quantity(ANGLE, "40 deg")] = 0.0
 
 
 class Action(Strict):

@@ -13,8 +13,10 @@ in the order written. The first transition whose trigger holds fires. So safety 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from dataclasses import field as _field
 from enum import Enum
+from typing import Any
 
 from esm.errors import Problem, known_list
 from esm.mission.schema import Action, Mission, Record, Setpoint, Stage, State
@@ -61,10 +63,10 @@ class StateNode:
     field: FieldPath
     activity: Activity | None = None
     initial: str | None = None
-    children: list[str] = field(default_factory=list)
-    entry: list[Action] = field(default_factory=list)
-    exit: list[Action] = field(default_factory=list)
-    transitions: list[TransitionNode] = field(default_factory=list)
+    children: list[str] = _field(default_factory=list)
+    entry: list[Action] = _field(default_factory=list)
+    exit: list[Action] = _field(default_factory=list)
+    transitions: list[TransitionNode] = _field(default_factory=list)
     doc: str | None = None
 
     @property
@@ -83,7 +85,7 @@ class StateTree:
     states: dict[str, StateNode]
     roots: list[str]
     initial: str
-    problems: list[Problem] = field(default_factory=list)
+    problems: list[Problem] = _field(default_factory=list)
 
     def ancestors(self, path: str) -> list[str]:
         """Outermost first, ending with `path` itself."""
@@ -170,7 +172,7 @@ def build_tree(mission: Mission, stage: Stage, problems: list[Problem] | None = 
                 problems.append(Problem(None, _dotted((*tpath, "to")),
                                         f"unknown state '{tr.to}'; " + known_list(_visible(states, path))))
                 continue
-            common = dict(owner=path, target=target, record=tr.record, field=tpath)
+            common: dict[str, Any] = dict(owner=path, target=target, record=tr.record, field=tpath)
             if tr.criteria is not None:
                 names = criteria_names if tr.criteria == "all" else tr.criteria
                 for k, cname in enumerate(names):

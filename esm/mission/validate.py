@@ -168,10 +168,10 @@ def _check_waypoints(mission: Mission, source: Source) -> list[Problem]:
                                             f"[{lo:g}, {hi:g}] m"))
     for k, stage in enumerate(mission.experiment.stages):
         tether = mission.tethers.get(stage.tether)
-        wps = mission.waypoint_sets.get(stage.waypoints)
-        if tether is None or wps is None:
+        stage_set = mission.waypoint_sets.get(stage.waypoints)
+        if tether is None or stage_set is None:
             continue
-        for i, (n_m, e_m, h_m, _) in enumerate(wps.rows_si()):
+        for i, (n_m, e_m, h_m, _) in enumerate(stage_set.rows_si()):
             reach_m = math.sqrt(n_m**2 + e_m**2 + (h_m - tether.attach_below_centre) ** 2)
             if reach_m > tether.length + ENVELOPE_TOLERANCE_M or h_m - tether.attach_below_centre < 0:
                 fpath = ("waypoint_sets", stage.waypoints, "rows", i)

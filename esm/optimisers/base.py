@@ -57,7 +57,7 @@ class Optimiser(Protocol):
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     """A `Generator`'s bit-generator state as JSON-able data."""
-    return rng.bit_generator.state
+    return dict(rng.bit_generator.state)
 
 
 def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
@@ -91,7 +91,12 @@ def without_rates(x: np.ndarray, fit: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def as_list(a: np.ndarray) -> list:
     """Array -> nested lists with NaN as None (JSON has no NaN)."""
-    return np.where(np.isnan(a), None, a).tolist() if np.asarray(a).dtype.kind == "f" else np.asarray(a).tolist()
+    arr = np.asarray(a)
+    if arr.dtype.kind != "f":
+        return arr.tolist()
+    out = arr.astype(object)
+    out[np.isnan(arr)] = None
+    return out.tolist()
 
 
 def from_list(x: list) -> np.ndarray:

@@ -52,7 +52,7 @@ def default_blueprint(vehicles: Sequence[int], *, play_state: str = "following",
             row_shares=[3, 2, 2, 2]))
     return rrb.Blueprint(
         rrb.Horizontal(*columns, column_shares=[1, 1, 1][:len(columns)]),
-        rrb.TimePanel(timeline="sim_time", expanded=True, play_state=play_state),
+        rrb.TimePanel(timeline="sim_time", expanded=True, play_state=play_state),  # type: ignore[arg-type]
         rrb.SelectionPanel(expanded=False),
         rrb.BlueprintPanel(expanded=False),
         auto_views=False,

@@ -35,7 +35,7 @@ class Telemetry:
         from esm.telemetry.sink import RerunSink
 
         vehicles = policy.vehicles(max(batch, 1))
-        stream, server = _stream(args, default_blueprint(vehicles), f"esm:{loaded.mission.name}")
+        stream, server = _stream(args, default_blueprint(vehicles.tolist()), f"esm:{loaded.mission.name}")
         return cls(stream, [RerunSink(stream, vehicles)], server, args.save, vehicles.tolist())
 
     @classmethod

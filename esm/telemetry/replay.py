@@ -53,7 +53,7 @@ def replay_flights(mission: LoadedMission | str | Path, gains: np.ndarray, seeds
     observers = []
     if stream is not None:
         sink = RerunSink(stream, np.arange(len(seeds)), **sink_options)
-        sink.set_trial(np.arange(len(seeds)) if trials is None else trials, generation)
+        sink.set_trial(list(range(len(seeds))) if trials is None else list(trials), generation)
         observers.append(sink)
     return run_batch(loaded, rig, len(seeds), stage=stage, seeds=[int(s) for s in seeds], gains=gains, max_s=max_s,
                      observers=observers)

@@ -41,7 +41,7 @@ def log_scene(stream: rr.RecordingStream, engine: Any) -> None:
     stream.log("world/camera", rr.Pinhole(fov_y=1.2, aspect_ratio=4 / 3, image_plane_distance=0.3), static=True)
     fan = engine.rig.fan() if hasattr(engine.rig, "fan") else None
     if fan is not None:
-        pos = enu(fan["n"], fan["e"], 0.3)
+        pos = enu(np.asarray(fan["n"]), np.asarray(fan["e"]), np.asarray(0.3))
         axis = np.array([math.sin(fan["azimuth"]), math.cos(fan["azimuth"]), 0.0])  # azimuth from north
         stream.log("world/fan", rr.Points3D([pos], radii=0.06, colors=[FAN], labels=["fan"]), static=True)
         sweep = fan["azimuth"] + np.linspace(-0.5, 0.5, 25) * fan["sweep"]

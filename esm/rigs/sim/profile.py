@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from esm.errors import EsmError, Problem, did_you_mean
-from esm.quantity import quantity
+from esm.quantity import Quantity
 from esm.rigs.sim import layout as L
 from esm.units import (
     ACCELERATION,
@@ -33,22 +33,22 @@ from esm.units import (
     VELOCITY,
 )
 
-Length = quantity(LENGTH)
-Mass = quantity(MASS)
-Time = quantity(TIME)
-Angle = quantity(ANGLE)
-Rate = quantity(ANGULAR_RATE)
-Speed = quantity(VELOCITY)
-Accel = quantity(ACCELERATION)
-Current = quantity(CURRENT)
-Freq = quantity(FREQUENCY)
-Ratio = quantity(DIMENSIONLESS)
-Inertia = quantity(MASS * LENGTH**2)
-ThrustCoef = quantity(FORCE * TIME**2 / ANGLE**2)
-TorqueCoef = quantity(FORCE * LENGTH * TIME**2 / ANGLE**2)
-LinDrag = quantity(FORCE / VELOCITY)
-QuadDrag = quantity(FORCE / VELOCITY**2)
-RotDrag = quantity(FORCE * LENGTH / ANGULAR_RATE)
+Length = Annotated[float, Quantity(LENGTH)]
+Mass = Annotated[float, Quantity(MASS)]
+Time = Annotated[float, Quantity(TIME)]
+Angle = Annotated[float, Quantity(ANGLE)]
+Rate = Annotated[float, Quantity(ANGULAR_RATE)]
+Speed = Annotated[float, Quantity(VELOCITY)]
+Accel = Annotated[float, Quantity(ACCELERATION)]
+Current = Annotated[float, Quantity(CURRENT)]
+Freq = Annotated[float, Quantity(FREQUENCY)]
+Ratio = Annotated[float, Quantity(DIMENSIONLESS)]
+Inertia = Annotated[float, Quantity(MASS * LENGTH**2)]
+ThrustCoef = Annotated[float, Quantity(FORCE * TIME**2 / ANGLE**2)]
+TorqueCoef = Annotated[float, Quantity(FORCE * LENGTH * TIME**2 / ANGLE**2)]
+LinDrag = Annotated[float, Quantity(FORCE / VELOCITY)]
+QuadDrag = Annotated[float, Quantity(FORCE / VELOCITY**2)]
+RotDrag = Annotated[float, Quantity(FORCE * LENGTH / ANGULAR_RATE)]
 
 
 class _M(BaseModel):
