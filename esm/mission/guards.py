@@ -314,18 +314,18 @@ class _Checker:
         if isinstance(node, ast.BoolOp):
             op = Op.AND if isinstance(node.op, ast.And) else Op.OR
             parts = [self.cond(v) for v in node.values]
-            ir = parts[0].node
+            joined = parts[0].node
             for p in parts[1:]:
-                ir = _Node(op, (ir, p.node))
-            return self.typed(node, ir, True, None)
+                joined = _Node(op, (joined, p.node))
+            return self.typed(node, joined, True, None)
         if isinstance(node, ast.UnaryOp):
             if isinstance(node.op, ast.Not):
                 return self.typed(node, _Node(Op.NOT, (self.cond(node.operand).node,)), True, None)
             if type(node.op) in _NOT_ALLOWED:
                 raise self.reject(node, _NOT_ALLOWED[type(node.op)])
             t = self.num(node.operand)
-            ir = _Node(Op.NEG, (t.node,)) if isinstance(node.op, ast.USub) else t.node
-            return self.typed(node, ir, False, t.dim, t.bare)
+            signed = _Node(Op.NEG, (t.node,)) if isinstance(node.op, ast.USub) else t.node
+            return self.typed(node, signed, False, t.dim, t.bare)
         if isinstance(node, ast.BinOp):
             if type(node.op) not in _BINOPS:
                 raise self.reject(node, _NOT_ALLOWED.get(type(node.op), "this operator"))

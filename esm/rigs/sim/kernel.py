@@ -457,7 +457,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
             s[L.S_N_EST] = s[L.S_RING_N + j] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
             s[L.S_E_EST] = s[L.S_RING_E + j] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
         # velocities: least-squares slope of the last 5 samples at the camera rate
-        sn, se, sh = 0.0, 0.0, 0.0
+        slope_n, slope_e, slope_h = 0.0, 0.0, 0.0
         for k in range(4):
             s[L.S_HIST_N + k] = s[L.S_HIST_N + k + 1]
             s[L.S_HIST_E + k] = s[L.S_HIST_E + k + 1]
@@ -465,11 +465,11 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
         s[L.S_HIST_N + 4], s[L.S_HIST_E + 4], s[L.S_HIST_H + 4] = s[L.S_N_EST], s[L.S_E_EST], hf
         for k in range(5):
             wk = k - 2.0
-            sn += wk * s[L.S_HIST_N + k]
-            se += wk * s[L.S_HIST_E + k]
-            sh += wk * s[L.S_HIST_H + k]
+            slope_n += wk * s[L.S_HIST_N + k]
+            slope_e += wk * s[L.S_HIST_E + k]
+            slope_h += wk * s[L.S_HIST_H + k]
         scale = prm[L.P_CAM_RATE] / 10.0
-        s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST] = sn * scale, se * scale, sh * scale
+        s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST] = slope_n * scale, slope_e * scale, slope_h * scale
     s[L.S_CAM_ACC] = cacc
 
     # ------------------------------------------------------------ fitness (Appendix A)
