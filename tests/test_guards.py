@@ -255,12 +255,12 @@ def test_error_columns_refer_to_original_text_after_quantities() -> None:
 def test_non_ascii_names_are_rejected_and_columns_count_characters() -> None:
     # the parser would NFKC-normalise names (fullwidth 'ｈ' -> 'h', '＿' -> '_'): reject them
     for text, column in [("ｈ > 1 m", 0), ("h > 1 m and ｈ > 0", 12), ("h > 1 m and ＿Q0", 12)]:
-        with pytest.raises(GuardError, match=r"non-ASCII name|unexpected character") as info:
+        with pytest.raises(GuardError, match=r"non-ASCII character") as info:
             compile_guard(text)
         assert info.value.column == column
-    with pytest.raises(GuardError) as info:
-        compile_guard("'ħ' > 1 m and h >")
-    assert info.value.column == len("'ħ' > 1 m and h >")
+    with pytest.raises(GuardError, match="non-ASCII character 'ħ'") as info:
+        compile_guard("h > 1 m and 'ħ' > 1 m")
+    assert info.value.column == len("h > 1 m and '")  # characters, not UTF-8 bytes
 
 
 def test_literal_zero_takes_any_dimension_but_other_bare_numbers_do_not() -> None:

@@ -544,6 +544,9 @@ def compile_guard(text: str, vocabulary: Mapping[str, Dimension] | None = None,
     vocabulary = DIMENSIONS if vocabulary is None else vocabulary
     flags = frozenset(s.name for s in SIGNALS if s.flag) if flags is None else flags
     index = INDEX if index is None else index
+    for col, ch in enumerate(text):  # the language is ASCII; Python's parser would NFKC-fold the rest
+        if not ch.isascii() and not ch.isspace():
+            raise GuardError(f"non-ASCII character {ch!r} is not allowed", col)
     source = _rewrite(text)
     try:
         with warnings.catch_warnings():
