@@ -51,6 +51,3 @@ class VehicleRecord:
             if attempt.scored and attempt.outcome in (Outcome.COMPLETED, Outcome.TERMINATED):
                 return attempt
         return None
-
-    def history(self) -> list[tuple[float, str]]:
-        return list(self.entered)
