@@ -12,6 +12,7 @@ A vehicle fires at most one transition per tick. Entering a state starts its `t_
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from esm.mission.guards import Guard, compiled_guard
 from esm.mission.guardvm import MAX_TERMS, TERM_WIDTH, fast_terms
 from esm.mission.load import LoadedMission
 from esm.mission.schema import Action, Record, Setpoint
+from esm.mission.screen import MAX_SCREEN, Interval, merge, pack, screen_terms
 from esm.mission.tree import Kind, StateTree, TransitionNode, Trigger
 from esm.rigs.base import Activity, Commands, Rig
 from esm.signals import INDEX, N_SIGNALS
@@ -34,12 +36,21 @@ from esm.signals import INDEX, N_SIGNALS
 _I = INDEX
 _POS = slice(_I["n"], _I["h"] + 1)
 _SP = slice(_I["n_sp"], _I["yaw_sp"] + 1)
+_SCREEN_EXCLUDED = frozenset({_I["t_state"]})  # differs per owning state: never screened
 _SP_POS = slice(_I["n_sp"], _I["h_sp"] + 1)
 _ERR_POS = slice(_I["err_n"], _I["err_h"] + 1)
 _BIG = np.iinfo(np.int32).max
 
 
 _TWO_PI = 2.0 * math.pi
+
+
+@functools.lru_cache(maxsize=4096)
+def _analysed(guard: Guard) -> tuple[tuple[np.ndarray, int] | None, list[Interval] | None]:
+    """The compiled path's views of a guard: its fast-path terms and its screen (cached: guards
+    are shared by every engine of a mission, `compiled_guard`)."""
+    return (fast_terms(guard.ops, guard.args),
+            screen_terms(guard.ops, guard.args, _SCREEN_EXCLUDED))
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
@@ -234,14 +245,33 @@ class BatchEngine:
                 order[leaf, r] = j
         fast = np.zeros((len(ops), MAX_TERMS, TERM_WIDTH))
         fast_n = np.zeros(len(ops), np.int64)
-        for local, (o, a) in enumerate(zip(ops, args, strict=True)):
-            found = fast_terms(o, a) if event_mask[local] == 0 else None
+        screened = np.zeros(len(ops), np.bool_)
+        found_screens: list[list[Interval] | None] = []
+        for local, g in enumerate(plan.ids.tolist()):
+            guard = self._guards[g]
+            if guard is None:  # an `on:` event: its CONST 0 program is screened if the rig has no bit
+                found_screens.append(None if event_mask[local] else [])
+                continue
+            found, intervals = _analysed(guard)
             if found is not None:
                 terms, count = found
                 fast[local, : len(terms)] = terms
                 fast_n[local] = count
+            found_screens.append(intervals)
+        s_rows = np.zeros((len(self.leaves), MAX_SCREEN, 2), np.int64)
+        s_bounds = np.zeros((len(self.leaves), MAX_SCREEN, 2))
+        s_n = np.zeros(len(self.leaves), np.int64)
+        for local, found_screen in enumerate(found_screens):
+            screened[local] = found_screen is not None
+        for leaf in range(len(self.leaves)):
+            merged = merge([iv for j in order[leaf] if j >= 0 and found_screens[j] is not None
+                            for iv in found_screens[j]])  # type: ignore[union-attr]
+            if len(merged) <= MAX_SCREEN:
+                pack(merged, s_rows[leaf], s_bounds[leaf])
+                s_n[leaf] = len(merged)
         plan.program = (order, np.concatenate(ops) if ops else np.zeros(0, np.int32),
-                        np.concatenate(args) if args else np.zeros(0), starts, depth, event_mask, fast, fast_n)
+                        np.concatenate(args) if args else np.zeros(0), starts, depth, event_mask, fast, fast_n,
+                        s_rows, s_bounds, s_n, screened)
         return plan.program
 
     def finish(self) -> None:

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from esm.jit import hot
 
 LIMIT_NAMES: tuple[str, ...] = (
     "l_p", "l_pc", "l_h", "l_hc", "l_psi", "l_psic", "l_a", "l_ac",
@@ -28,6 +29,8 @@ L_P, L_PC, L_H, L_HC, L_PSI, L_PSIC, L_A, L_AC, L_VH, L_VHC, L_VV, L_VVC, L_W, L
 N_LIMITS = len(LIMIT_NAMES)
 
 _D = math.pi / 180.0
+_TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 DEFAULT_LIMITS: np.ndarray = np.array([
     0.2, 0.07, 0.2, 0.03, 30 * _D, 10 * _D, 15 * _D, 3 * _D,
     1.0, 0.2, 1.0, 0.1, 250 * _D, 30 * _D,
@@ -40,7 +43,7 @@ N_OUTPUTS = 4
 COMPONENT_NAMES: tuple[str, ...] = ("f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l")
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy")
 def score(e: float, lim: float, core: float) -> float:
     """f(e, l, l_c) of Appendix A for an error magnitude `e >= 0`."""
     if e > core:
@@ -49,13 +52,14 @@ def score(e: float, lim: float, core: float) -> float:
     return 3.0 * (core - e) / (4.0 * core) + 0.25
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy")
 def wrap(a: float) -> float:
-    """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))
+    """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]: computed as the exact reduction
+    by whole turns (equal up to rounding, three transcendental calls cheaper per cycle)."""
+    return a - _TWO_PI * math.ceil((a - math.pi) * _INV_TWO_PI)
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy")
 def components(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,
@@ -77,7 +81,7 @@ def components(
     return fp, fh, fpsi, fa, fvh, fvv, fw, fl
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy")
 def f_cycle(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,

@@ -13,6 +13,7 @@ import math
 import numba
 import numpy as np
 
+from esm.jit import hot
 from esm.mission.program import Op
 
 _C, _S, _NEG, _ABS, _NOT, _WRAP, _SQRT = (int(o) for o in (Op.CONST, Op.SIGNAL, Op.NEG, Op.ABS, Op.NOT,
@@ -23,7 +24,7 @@ _LT, _LE, _GT, _GE, _EQ, _NE, _AND, _OR = (int(o) for o in (Op.LT, Op.LE, Op.GT,
                                                              Op.AND, Op.OR))
 
 
-@numba.njit(cache=True, nogil=True)
+@hot(nogil=True)
 def holds(ops: np.ndarray, args: np.ndarray, start: int, end: int, values: np.ndarray, col: int,
           stack: np.ndarray) -> bool:
     top = 0
@@ -154,7 +155,7 @@ def _term(ops: list[int], args: list[float], k: int) -> tuple[tuple[float, float
     return (sig, float(use_abs), float(_CMP[ops[k + 1]]), args[k], -1.0), k + 2
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@hot(nogil=True, inline="always")
 def holds_fast(terms: np.ndarray, count: int, values: np.ndarray, col: int) -> bool:
     """`terms: (MAX_TERMS, TERM_WIDTH)` from `fast_terms`; `count` > 0: any of the first `count`
     terms holds; < 0: all of the first `-count` hold."""
@@ -181,3 +182,19 @@ def holds_fast(terms: np.ndarray, count: int, values: np.ndarray, col: int) -> b
         if not ok and conj:
             return False
     return conj
+
+
+@hot(nogil=True, inline="always")
+def screen_passes(rows: np.ndarray, bounds: np.ndarray, count: int, values: np.ndarray, col: int) -> bool:
+    """True if column `col` lies inside every interval of a screen (`esm.mission.screen`):
+    `rows: (MAX_SCREEN, 2)` signal row and relative row (-1: absolute), `bounds: (MAX_SCREEN, 2)`
+    open (lo, hi); nan fails. When it passes, every screened guard is false."""
+    for j in range(count):
+        x = values[rows[j, 0], col]
+        lo, hi = bounds[j, 0], bounds[j, 1]
+        if rows[j, 1] >= 0:
+            y = values[rows[j, 1], col]
+            lo, hi = y + lo, y + hi
+        if not (lo < x and x < hi):
+            return False
+    return True

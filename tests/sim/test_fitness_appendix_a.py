@@ -84,5 +84,12 @@ def test_numpy_twin_matches_the_numba_scalar():
 
 
 def test_wrap_is_atan2_of_sin_cos():
-    for a in (-7.0, -math.pi, 0.3, math.pi, 10.0):
-        assert wrap(a) == pytest.approx(math.atan2(math.sin(a), math.cos(a)))
+    # the same angle as atan2(sin, cos), in (-pi, pi]; at exactly -pi atan2 returns -pi (the
+    # float sin(-pi) is -1.2e-16), wrap the equivalent +pi
+    for a in (-7.0, -math.pi, 0.3, math.pi, 10.0, -3 * math.pi, 1e3):
+        w, ref = wrap(a), math.atan2(math.sin(a), math.cos(a))
+        assert -math.pi < w <= math.pi
+        assert math.cos(w) == pytest.approx(math.cos(ref), abs=1e-12)
+        assert math.sin(w) == pytest.approx(math.sin(ref), abs=1e-12)
+        if abs(abs(ref) - math.pi) > 1e-9:
+            assert w == pytest.approx(ref, abs=1e-12)

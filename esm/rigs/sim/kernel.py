@@ -61,18 +61,21 @@ import numba
 import numpy as np
 
 from esm.fitness.appendix_a import components
+from esm.jit import hot
 from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 6  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 8  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
 _SQRT3 = math.sqrt(3.0)
 _TWO_PI = 2.0 * math.pi
 
-_jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+# per-tick functions: no reference counting (esm.jit); the batch entry points allocate scratch
+_jit_nrt = numba.njit(cache=True, fastmath=False, error_model="numpy")
+_jit = hot(fastmath=False, error_model="numpy")
 
 
 @_jit
@@ -141,13 +144,12 @@ def _pid(e: float, de: float, integ: float, kp: float, ki: float, kd: float,
 @_jit
 def ground_effect(rotor_r: float, z: float, cap: float) -> float:
     """T/T_inf = 1/(1 - (R/4z)^2), capped at `cap` (and = cap for z <= R/4)."""
-    if z <= 0.0:
+    z2 = z * z
+    d = z2 - 0.0625 * rotor_r * rotor_r  # z^2 - (R/4)^2: 1/(1 - (R/4z)^2) = z^2 / d
+    if z <= 0.0 or d <= 0.0:
         return cap
-    x = rotor_r / (4.0 * z)
-    x *= x
-    if x >= 1.0 - 1.0 / cap:
-        return cap
-    return 1.0 / (1.0 - x)
+    ge = z2 / d
+    return cap if ge >= cap else ge
 
 
 @_jit
@@ -193,6 +195,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     # ------------------------------------------------------------ controller (nested PID)
     lo, hi = prm[L.P_PWM_MIN], prm[L.P_PWM_MAX]
     widle, wmax = prm[L.P_WIDLE], prm[L.P_WMAX]
+    w_per_pwm = (wmax - widle) / (hi - lo)
     nsat = 0
     if flying:
         dlim = prm[L.P_DELTA_LIM]
@@ -225,7 +228,7 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
                 + mot[k, L.M_YAW] * d_yaw
             u = min(max(u, lo), hi)
             s[L.S_PWM + k] = u
-            wcmd[k] = widle + (wmax - widle) * (u - lo) / (hi - lo)
+            wcmd[k] = widle + w_per_pwm * (u - lo)
     else:
         for k in range(L.S_I_ROLL, L.S_PITCH_SP + 1):
             s[k] = 0.0
@@ -241,6 +244,8 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     s[L.S_FAN_PHASE] = ph - math.floor(ph)
     az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * math.sin(_TWO_PI * s[L.S_FAN_PHASE])
     dn, de_ = s[L.S_PN] - prm[L.P_FAN_N], s[L.S_PE] - prm[L.P_FAN_E]
+    dist_fan = math.sqrt(dn * dn + de_ * de_)
+    un, ue = (dn / dist_fan, de_ / dist_fan) if dist_fan > 0.0 else (1.0, 0.0)
     bearing = math.atan2(de_, dn)
     dev = wrap_fast(bearing - az) / prm[L.P_FAN_BEAM]
     wmag = prm[L.P_FAN_SPEED] * math.exp(-0.5 * dev * dev)
@@ -248,13 +253,14 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     s[L.S_TURB_E] = a_t * s[L.S_TURB_E] + b_t * _gauss(rng, i)
     s[L.S_TURB_D] = a_t * s[L.S_TURB_D] + b_t * _gauss(rng, i)
     ts = prm[L.P_TURB_SIGMA] * wmag
-    wind_n = wmag * math.cos(bearing) + ts * s[L.S_TURB_N]
-    wind_e = wmag * math.sin(bearing) + ts * s[L.S_TURB_E]
+    wind_n = wmag * un + ts * s[L.S_TURB_N]
+    wind_e = wmag * ue + ts * s[L.S_TURB_E]
     wind_d = ts * s[L.S_TURB_D]
 
     # ------------------------------------------------------------ rigid body substeps
     m, grav = prm[L.P_MASS], prm[L.P_G]
     ixx, iyy, izz = prm[L.P_IXX], prm[L.P_IYY], prm[L.P_IZZ]
+    inv_m, inv_ixx, inv_iyy, inv_izz = 1.0 / m, 1.0 / ixx, 1.0 / iyy, 1.0 / izz
     kt, kq = prm[L.P_KT], prm[L.P_KQ]
     nsub = int(prm[L.P_NSUB])
     h = dt / nsub
@@ -290,15 +296,15 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
         pn0, pe0 = pn, pe
         rvn, rve, rvd = vn - wind_n, ve - wind_e, vd - wind_d
         c = c_lin + c_quad * math.sqrt(rvn * rvn + rve * rve + rvd * rvd)
-        vn += h * (-thrust * r02 - c * rvn) / m
-        ve += h * (-thrust * r12 - c * rve) / m
-        vd += h * ((-thrust * r22 - c * rvd) / m + grav)
+        vn += h * (-thrust * r02 - c * rvn) * inv_m
+        ve += h * (-thrust * r12 - c * rve) * inv_m
+        vd += h * ((-thrust * r22 - c * rvd) * inv_m + grav)
         pn += h * vn
         pe += h * ve
         pd += h * vd
-        dwx = (tx - (izz - iyy) * wy * wz - c_rot * wx) / ixx
-        dwy = (ty - (ixx - izz) * wz * wx - c_rot * wy) / iyy
-        dwz = (tz - (iyy - ixx) * wx * wy - c_rot * wz) / izz
+        dwx = (tx - (izz - iyy) * wy * wz - c_rot * wx) * inv_ixx
+        dwy = (ty - (ixx - izz) * wz * wx - c_rot * wy) * inv_iyy
+        dwz = (tz - (iyy - ixx) * wx * wy - c_rot * wz) * inv_izz
         wx += h * dwx
         wy += h * dwy
         wz += h * dwz
@@ -307,7 +313,9 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
         nqx = qx + hw * (qw * wx + qy * wz - qz * wy)
         nqy = qy + hw * (qw * wy - qx * wz + qz * wx)
         nqz = qz + hw * (qw * wz + qx * wy - qy * wx)
-        inv = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
+        # renormalise with one Newton step of 1/sqrt(n2) from 1: error O((n2 - 1)^2), and
+        # n2 - 1 = O((h |w|)^2) after one step, so |q| stays 1 to ~1e-12 at any flyable rate
+        inv = 1.5 - 0.5 * (nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
         qw, qx, qy, qz = nqw * inv, nqx * inv, nqy * inv, nqz * inv
         # floor contact
         landed = 0.0
@@ -544,7 +552,7 @@ def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
     _write_truth(s, i, truth)
 
 
-@_jit
+@_jit_nrt
 def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
                motors: np.ndarray, limits: np.ndarray, activity: np.ndarray,
                setpoint: np.ndarray, scoring: np.ndarray, running: np.ndarray, n_ticks: int,
@@ -578,7 +586,7 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
         _write_outputs(buf, i, rows, signals, truth)
 
 
-@_jit
+@_jit_nrt
 def reset_batch(state: np.ndarray, rng: np.ndarray, params: np.ndarray,
                 vehicles: np.ndarray) -> None:
     """`reset_vehicle` for each index in `vehicles`."""

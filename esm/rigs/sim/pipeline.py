@@ -17,7 +17,8 @@ import math
 import numba
 import numpy as np
 
-from esm.mission.guardvm import holds, holds_fast
+from esm.jit import hot
+from esm.mission.guardvm import holds, holds_fast, screen_passes
 from esm.rigs.sim import layout as L
 from esm.rigs.sim.kernel import _tick, _write_signals, _write_truth
 from esm.signals import INDEX
@@ -25,7 +26,7 @@ from esm.signals import INDEX
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 6  # pipeline code revision 2
+LAYOUT_VERSION = 8  # pipeline code revision 4
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -40,24 +41,28 @@ def _wrap(x: float) -> float:
     return x - _TWO_PI * math.floor(x / _TWO_PI + 0.5)
 
 
-@numba.njit(cache=True, nogil=True)
+@hot(nogil=True)
 def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, dt: float, rng: np.ndarray,
                      gains: np.ndarray, params: np.ndarray, motors: np.ndarray, limits: np.ndarray,
                      rows: np.ndarray, activity: np.ndarray, scoring: np.ndarray, values: np.ndarray,
                      target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
                      leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
                      depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray,
-                     wcmd: np.ndarray, stack: np.ndarray, alpha: float, a_t: float,
+                     screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
+                     screened: np.ndarray, wcmd: np.ndarray, stack: np.ndarray, alpha: float, a_t: float,
                      b_t: float) -> tuple[int, int]:
     """Up to `n_ticks` ticks of vehicle i (state `buf`): physics, engine rows, guards in
     precedence order; stops after the first tick in which a transition holds or an event is
     raised. Advances `vticks[i]`. Returns (local id of the transition that holds or -1, event
-    bits of the last tick). The tick loop lives here so that a whole run between two events is
-    one call (a call per tick with this many arrays costs as much as the physics)."""
+    bits of the last tick). Guards marked `screened` are skipped on ticks where the leaf's screen
+    passes (they are then known to be false, `esm.mission.screen`). The tick loop lives here so
+    that a whole run between two events is one call (a call per tick with this many arrays costs
+    as much as the physics)."""
     lf = leaf[i]
     act = activity[i]
     sc = scoring[i]
     g = gains[i]
+    s_rows, s_bounds, s_n = screen_rows[lf], screen_bounds[lf], screen_n[lf]
     for _ in range(n_ticks):
         t = (vticks[i] + 1) * dt
         ev = _tick(buf, rng, i, g, params, motors, limits, act, values[_NSP, i],
@@ -77,10 +82,13 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
             values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
         values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
         values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+        quiet = s_n > 0 and screen_passes(s_rows, s_bounds, s_n, values, i)
         for r in range(order.shape[1]):
             p = order[lf, r]
             if p < 0:
                 break
+            if quiet and screened[p]:
+                continue
             if event_mask[p] != 0:
                 ok = (ev & event_mask[p]) != 0
             else:
@@ -103,7 +111,8 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
               target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
               leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
               starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
-              fast_n: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
+              fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
+              screened: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
               fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
               sample_truth: np.ndarray) -> int:
     """Advance the batch; return the ticks done (lockstep) or the most any vehicle did.
@@ -114,7 +123,9 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
     -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
     event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, TERM_WIDTH)
     and fast_n: (P,) programs that are plain `or`/`and` of comparisons (`guardvm.fast_terms`;
-    fast_n = 0: use the stack machine); vticks: (N,) ticks each vehicle has done (updated).
+    fast_n = 0: use the stack machine); screen_rows: (n_leaves, MAX_SCREEN, 2), screen_bounds:
+    (n_leaves, MAX_SCREEN, 2), screen_n: (n_leaves,) each leaf's screen, screened: (P,) bool guards
+    covered by it (`esm.mission.screen`; count 0: no screen); vticks: (N,) ticks each vehicle has done (updated).
 
     lockstep: every vehicle advances tick by tick and the call ends after the first tick in which
     any vehicle fired or raised an event (at most `len(samples)` ticks; samples: (T, N_SIGNALS, K)
@@ -141,7 +152,8 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
                     continue
                 hit, ev = _advance_vehicle(bufs[i], i, 1, vticks, dt, rng, gains, params, motors, limits, rows,
                                            activity, scoring, values, target, slew, entered_at, attempt_start,
-                                           leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, wcmd,
+                                           leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
+                                           screen_bounds, screen_n, screened, wcmd,
                                            stack, alpha, a_t, b_t)
                 if hit >= 0 or ev != 0:
                     fired[i] = hit
@@ -165,7 +177,8 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
             hit, ev = _advance_vehicle(bufs[i], i, limit_ticks - start, vticks, dt, rng, gains, params, motors,
                                        limits, rows, activity, scoring, values, target, slew, entered_at,
                                        attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast,
-                                       fast_n, wcmd, stack, alpha, a_t, b_t)
+                                       fast_n, screen_rows, screen_bounds, screen_n, screened, wcmd, stack,
+                                       alpha, a_t, b_t)
             fired[i] = hit
             raised[i] = ev
             done = max(done, vticks[i] - start)
