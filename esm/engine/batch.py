@@ -193,9 +193,11 @@ class BatchEngine:
         limit_ticks = math.floor(limit_s / self.dt_s + 1e-9)
         self._vt[:] = self.clock.ticks
         self._async = not lockstep
+        # one program over every leaf: each vehicle follows its own leaf's precedence order, so the
+        # packed program does not depend on which leaves are occupied (built once per engine)
+        plan = self._plan(tuple(range(len(self.leaves))))
+        program = self._program(plan, rig.event_bits)
         while self.running.any() and self._vt[self.running].min() < limit_ticks:
-            plan = self._plan()
-            program = self._program(plan, rig.event_bits)
             tick0 = self.clock.ticks
             ticks, events = rig.run_mission_ticks(
                 self.commands, self.values, self.target, slew, self.entered_at, self.attempt_start,
@@ -322,11 +324,12 @@ class BatchEngine:
         sp += step
         sp[3] = _wrap(sp[3])
 
-    def _plan(self) -> _Plan:
-        """The plan for the occupied leaves; recomputed only after a vehicle changed leaf."""
-        if self._current is not None:
+    def _plan(self, leaves: tuple[int, ...] | None = None) -> _Plan:
+        """The plan for the occupied leaves (or for `leaves`); recomputed only after a vehicle
+        changed leaf."""
+        if leaves is None and self._current is not None:
             return self._current
-        occupied = tuple(np.unique(self.leaf[self.running]).tolist())
+        occupied = tuple(np.unique(self.leaf[self.running]).tolist()) if leaves is None else leaves
         plan = self._plans.get(occupied)
         if plan is None:
             rank = self._rank[list(occupied)] if occupied else self._rank[:0]
@@ -348,7 +351,8 @@ class BatchEngine:
             plan = _Plan(ids, len(occupied) == 1, full_rank < _BIG, full_rank, plain, sorted(timed.items()), events,
                          np.zeros((len(ids), self.n), bool))
             self._plans[occupied] = plan
-        self._current = plan
+        if leaves is None:
+            self._current = plan
         return plan
 
     def _evaluate_and_fire(self, now: float) -> None:

@@ -66,7 +66,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 8  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 9  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -76,6 +76,7 @@ _TWO_PI = 2.0 * math.pi
 # per-tick functions: no reference counting (esm.jit); the batch entry points allocate scratch
 _jit_nrt = numba.njit(cache=True, fastmath=False, error_model="numpy")
 _jit = hot(fastmath=False, error_model="numpy")
+_jit_inline = hot(fastmath=False, error_model="numpy", inline="always")
 
 
 @_jit
@@ -177,8 +178,7 @@ def reset_vehicle(s: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> No
     s[L.S_LINK] = 1.0
 
 
-@_jit
-def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray,
+def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray,
           mot: np.ndarray, lim: np.ndarray, act: int, nsp: float, esp: float, hsp: float,
           ysp: float, scoring: bool, wcmd: np.ndarray, alpha: float, a_t: float,
           b_t: float) -> int:
@@ -242,7 +242,13 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     # ------------------------------------------------------------ wind (fan + turbulence)
     ph = s[L.S_FAN_PHASE] + dt / prm[L.P_FAN_PERIOD]
     s[L.S_FAN_PHASE] = ph - math.floor(ph)
-    az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * math.sin(_TWO_PI * s[L.S_FAN_PHASE])
+    # (cos, sin) of 2 pi phase rotated by the per-tick advance and renormalised (one Newton step),
+    # equal to cos/sin(2 pi phase) to rounding, without a sin() call per tick
+    fc, fs, rc, rs = s[L.S_FAN_COS], s[L.S_FAN_SIN], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S]
+    fc, fs = fc * rc - fs * rs, fs * rc + fc * rs
+    norm = 1.5 - 0.5 * (fc * fc + fs * fs)
+    s[L.S_FAN_COS], s[L.S_FAN_SIN] = fc * norm, fs * norm
+    az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * s[L.S_FAN_SIN]
     dn, de_ = s[L.S_PN] - prm[L.P_FAN_N], s[L.S_PE] - prm[L.P_FAN_E]
     dist_fan = math.sqrt(dn * dn + de_ * de_)
     un, ue = (dn / dist_fan, de_ / dist_fan) if dist_fan > 0.0 else (1.0, 0.0)
@@ -335,8 +341,9 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
         r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
         ran, rae, rad = td * r02, td * r12, td * r22
         an, ae, ad = pn + ran, pe + rae, pd + rad
-        dist = math.sqrt(an * an + ae * ae + ad * ad)
-        if dist > tl:
+        dist2 = an * an + ae * ae + ad * ad
+        if dist2 > tl * tl:
+            dist = math.sqrt(dist2)
             nn, ne, nd = an / dist, ae / dist, ad / dist
             ex_ = dist - tl
             pn -= ex_ * nn
@@ -380,13 +387,13 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     s[L.S_THRUST] = thrust
     s[L.S_ACC_UP] = (vd0 - vd) / dt
     # current ~ thrust^1.5 per motor, calibrated at hover, + idle current per armed motor
-    th = prm[L.P_T_HOVER]
+    # (T/T_hover)^1.5 = (kt w^2 / T_hover)^1.5 = (kt / T_hover)^1.5 w^3 for w >= 0
     cur = 0.0
     for k in range(nmot):
         w = s[L.S_OMEGA + k]
-        tr = kt * w * w / th
-        cur += tr * math.sqrt(tr)
-    cur *= prm[L.P_I_HOVER] / nmot
+        cur += w * w * w
+    tr = kt / prm[L.P_T_HOVER]
+    cur *= tr * math.sqrt(tr) * prm[L.P_I_HOVER] / nmot
     if armed:
         cur += nmot * prm[L.P_I_IDLE]
     s[L.S_CURRENT] = cur
@@ -495,7 +502,14 @@ def _tick(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray
     return ev
 
 
-@_jit
+#: one control tick of one vehicle (module docstring). Two dispatchers of one function: the
+#: compiled pipeline inlines its body (an array is passed as seven words, so a call with eight of
+#: them costs ~15 % of the pipeline's tick), while `step_batch` runs faster calling it
+_tick = _jit(_tick_impl)
+tick_inline = _jit_inline(_tick_impl)
+
+
+@_jit_inline
 def _write_signals(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray) -> None:
     """The rig rows of `signals` (column i) from vehicle state `s`."""
     vals = (

@@ -12,7 +12,7 @@ jitted function's own source file (not on what it calls or reads), so `kernel.py
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 8
+LAYOUT_VERSION = 9
 
 MAX_MOTORS = 8
 
@@ -28,8 +28,10 @@ MAX_MOTORS = 8
     P_I_IDLE, P_I_HOVER, P_T_HOVER,
     P_DROP_RATE, P_DROP_DUR, P_LINK_RATE, P_LINK_DUR, P_SPIKE_PROB, P_SPIKE_MAG, P_SPIKE_REJECT,
     P_ERR_H, P_ERR_ATT, P_ERR_POS, P_TILT_SP, P_RESET_YAW,
-) = range(58)
-N_PARAMS = 58
+    P_FAN_ROT_C, P_FAN_ROT_S,
+) = range(60)
+N_PARAMS = 60
+# P_FAN_ROT_C/S: cos and sin of the fan's sweep-phase advance per tick (2 pi dt / period), derived
 
 # ---- motor columns: body position (FRD, m), spin (+1 clockwise seen from above), mixer rows
 M_X, M_Y, M_SPIN, M_ROLL, M_PITCH, M_YAW = range(6)
@@ -44,7 +46,7 @@ RING = 32
 ) = range(13)
 S_OMEGA = 13  # 8 motor speeds [rad/s]
 (
-    S_FAN_PHASE, S_TURB_N, S_TURB_E, S_TURB_D, S_TENSION, S_LANDED, S_ARMED, S_TETHER_L,
+    S_FAN_PHASE, S_TURB_N, S_TURB_E, S_TURB_D, S_FAN_COS, S_FAN_SIN, S_TENSION, S_LANDED, S_ARMED, S_TETHER_L,
     S_ACC_UP, S_CURRENT, S_THRUST,
     S_ROLL, S_PITCH, S_YAW, S_PREV_ROLL, S_PREV_PITCH, S_PREV_YAW, S_P, S_Q, S_R,
     S_HF, S_VF, S_RF_ACC, S_CAM_ACC, S_N_EST, S_E_EST, S_HIST_COUNT, S_VN_EST, S_VE_EST, S_VV_EST,
@@ -52,11 +54,12 @@ S_OMEGA = 13  # 8 motor speeds [rad/s]
     S_I_ROLL, S_I_PITCH, S_I_YAW, S_I_H, S_I_N, S_I_E, S_ROLL_SP, S_PITCH_SP,
     S_FITNESS, S_NSAT, S_TICKS, S_TDIST, S_WIND_N, S_WIND_E,
     S_D_ROLL, S_D_PITCH, S_D_YAW, S_D_T,
-) = range(21, 21 + 53)
+) = range(21, 21 + 55)
+# S_FAN_COS/SIN: cos and sin of 2 pi S_FAN_PHASE, advanced by rotation each tick (no sin() call)
 # S_D_*: this tick's PID outputs delta_phi, delta_theta, delta_psi, delta_T [PWM] (0 when not
 # flying); S_PWM: 8 motor commands after the mixer and clamp [PWM] (pwm_min when armed on the
 # ground, 0 when disarmed). Written for telemetry only; nothing reads them back.
-S_PWM = 21 + 53
+S_PWM = 21 + 55
 S_HIST_N = S_PWM + MAX_MOTORS  # 5 camera north samples (oldest first)
 S_HIST_E = S_HIST_N + 5
 S_HIST_H = S_HIST_E + 5

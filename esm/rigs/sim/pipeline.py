@@ -20,13 +20,13 @@ import numpy as np
 from esm.jit import hot
 from esm.mission.guardvm import holds, holds_fast, screen_passes
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.kernel import _tick, _write_signals, _write_truth
+from esm.rigs.sim.kernel import _write_signals, _write_truth, tick_inline
 from esm.signals import INDEX
 
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 8  # pipeline code revision 4
+LAYOUT_VERSION = 9  # pipeline code revision 4
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -65,7 +65,7 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
     s_rows, s_bounds, s_n = screen_rows[lf], screen_bounds[lf], screen_n[lf]
     for _ in range(n_ticks):
         t = (vticks[i] + 1) * dt
-        ev = _tick(buf, rng, i, g, params, motors, limits, act, values[_NSP, i],
+        ev = tick_inline(buf, rng, i, g, params, motors, limits, act, values[_NSP, i],
                    values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], sc, wcmd, alpha, a_t, b_t)
         vticks[i] += 1
         _write_signals(buf, i, rows, values)

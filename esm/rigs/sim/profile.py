@@ -224,6 +224,8 @@ class SimProfile(_M):
         p[L.P_ERR_H], p[L.P_ERR_ATT] = c.error_limit_h, c.error_limit_attitude
         p[L.P_ERR_POS], p[L.P_TILT_SP] = c.error_limit_position, c.tilt_setpoint_limit
         p[L.P_RESET_YAW] = c.reset_yaw
+        advance = 2.0 * math.pi * p[L.P_DT] / f.period
+        p[L.P_FAN_ROT_C], p[L.P_FAN_ROT_S] = math.cos(advance), math.sin(advance)
         mot = np.zeros((L.MAX_MOTORS, L.N_MCOLS))
         for i, (ang, spin) in enumerate(zip(m.angles, m.spin, strict=True)):
             mot[i, L.M_X] = a.arm_length * math.cos(ang)

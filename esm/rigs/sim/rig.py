@@ -94,6 +94,8 @@ class SimRig:
             z = _splitmix64(int(sd) & _M64)
             self.rng[i] = z or 0x9E3779B97F4A7C15
             self.state[L.S_FAN_PHASE, i] = (_splitmix64(z) >> 11) / float(1 << 53)
+        self.state[L.S_FAN_COS] = np.cos(2.0 * np.pi * self.state[L.S_FAN_PHASE])
+        self.state[L.S_FAN_SIN] = np.sin(2.0 * np.pi * self.state[L.S_FAN_PHASE])
         self.state[L.S_TETHER_L, :] = self.tether_length_m
         self.gains = np.zeros((batch, 18))
         self._loaded = np.zeros(batch, dtype=bool)
