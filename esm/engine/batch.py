@@ -298,7 +298,9 @@ class BatchEngine:
         self._slew_setpoints()
         np.subtract(v[_SP_POS], v[_POS], out=v[_ERR_POS])
         v[_I["err_yaw"]] = _wrap(v[_I["yaw_sp"]] - v[_I["yaw"]])
-        np.hypot(v[_I["err_n"]], v[_I["err_e"]], out=v[_I["err_pos"]])
+        # sqrt(x^2 + y^2) rather than hypot: the compiled pipeline does the same, operation for operation
+        en, ee = v[_I["err_n"]], v[_I["err_e"]]
+        np.sqrt(en * en + ee * ee, out=v[_I["err_pos"]])
         for ev in events:
             self.records[ev.vehicle].events.append((now, ev.name))
             flags = self._events.get(ev.name)

@@ -509,17 +509,20 @@ _tick = _jit(_tick_impl)
 tick_inline = _jit_inline(_tick_impl)
 
 
+#: the state row of each rig signal, in `esm.signals.RIG_SIGNALS` order (see `_write_signals`)
+_SIGNAL_STATE = np.array([
+    L.S_N_EST, L.S_E_EST, L.S_HF, L.S_ROLL, L.S_PITCH, L.S_YAW,
+    L.S_VN_EST, L.S_VE_EST, L.S_VV_EST, L.S_P, L.S_Q, L.S_R,
+    L.S_CURRENT, L.S_TDIST, L.S_TENSION, L.S_TRACKING, L.S_LINK,
+    L.S_LANDED, L.S_ARMED, L.S_ROLL_SP, L.S_PITCH_SP, L.S_FITNESS,
+], dtype=np.int64)
+
+
 @_jit_inline
 def _write_signals(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray) -> None:
     """The rig rows of `signals` (column i) from vehicle state `s`."""
-    vals = (
-        s[L.S_N_EST], s[L.S_E_EST], s[L.S_HF], s[L.S_ROLL], s[L.S_PITCH], s[L.S_YAW],
-        s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST], s[L.S_P], s[L.S_Q], s[L.S_R],
-        s[L.S_CURRENT], s[L.S_TDIST], s[L.S_TENSION], s[L.S_TRACKING], s[L.S_LINK],
-        s[L.S_LANDED], s[L.S_ARMED], s[L.S_ROLL_SP], s[L.S_PITCH_SP], s[L.S_FITNESS],
-    )
-    for k in range(22):
-        signals[rows[k], i] = vals[k]
+    for k in range(22):  # a loop over a tuple of values would compile to a jump table per element
+        signals[rows[k], i] = s[_SIGNAL_STATE[k]]
 
 
 @_jit

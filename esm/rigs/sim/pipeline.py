@@ -26,19 +26,22 @@ from esm.signals import INDEX
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 9  # pipeline code revision 4
+LAYOUT_VERSION = 9  # pipeline code revision 5
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
 _ERR_N, _ERR_YAW, _ERR_POS = INDEX["err_n"], INDEX["err_yaw"], INDEX["err_pos"]
 _T_STATE, _T_ATTEMPT, _T_MISSION = INDEX["t_state"], INDEX["t_attempt"], INDEX["t_mission"]
 _TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 _EPS_S = 1e-9  # as the Python engine: `after: 10 s` fires on the tick where 10 s have passed
 
 
 @numba.njit(cache=True, inline="always")
 def _wrap(x: float) -> float:
-    return x - _TWO_PI * math.floor(x / _TWO_PI + 0.5)
+    """As the Python engine's `_wrap`, operation for operation (np.rint rounds half to even like
+    np.round; math.floor would convert through an integer)."""
+    return x - _TWO_PI * np.rint(x * _INV_TWO_PI)
 
 
 @hot(nogil=True)
@@ -81,7 +84,8 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
         for r in range(3):
             values[_ERR_N + r, i] = values[_NSP + r, i] - values[_N + r, i]
         values[_ERR_YAW, i] = _wrap(values[_YSP, i] - values[_YAW, i])
-        values[_ERR_POS, i] = math.hypot(values[_ERR_N, i], values[_ERR_N + 1, i])
+        en, ee = values[_ERR_N, i], values[_ERR_N + 1, i]
+        values[_ERR_POS, i] = math.sqrt(en * en + ee * ee)
         quiet = s_n > 0 and screen_passes(s_rows, s_bounds, s_n, values, i)
         for r in range(order.shape[1]):
             p = order[lf, r]
