@@ -247,7 +247,6 @@ class BatchEngine:
                 order[leaf, r] = j
         fast = np.zeros((len(ops), MAX_TERMS, TERM_WIDTH))
         fast_n = np.zeros(len(ops), np.int64)
-        screened = np.zeros(len(ops), np.bool_)
         found_screens: list[list[Interval] | None] = []
         for local, g in enumerate(plan.ids.tolist()):
             guard = self._guards[g]
@@ -263,17 +262,19 @@ class BatchEngine:
         s_rows = np.zeros((len(self.leaves), MAX_SCREEN, 2), np.int64)
         s_bounds = np.zeros((len(self.leaves), MAX_SCREEN, 2))
         s_n = np.zeros(len(self.leaves), np.int64)
-        for local, found_screen in enumerate(found_screens):
-            screened[local] = found_screen is not None
         for leaf in range(len(self.leaves)):
             merged = merge([iv for j in order[leaf] if j >= 0 and found_screens[j] is not None
                             for iv in found_screens[j]])  # type: ignore[union-attr]
             if len(merged) <= MAX_SCREEN:
                 pack(merged, s_rows[leaf], s_bounds[leaf])
                 s_n[leaf] = len(merged)
+        rest = np.full_like(order, -1)  # per leaf: the guards its screen does not cover, in order
+        for leaf in range(len(self.leaves)):
+            kept = [j for j in order[leaf] if j >= 0 and (s_n[leaf] == 0 or found_screens[j] is None)]
+            rest[leaf, : len(kept)] = kept
         plan.program = (order, np.concatenate(ops) if ops else np.zeros(0, np.int32),
                         np.concatenate(args) if args else np.zeros(0), starts, depth, event_mask, fast, fast_n,
-                        s_rows, s_bounds, s_n, screened)
+                        s_rows, s_bounds, s_n, rest)
         return plan.program
 
     def finish(self) -> None:

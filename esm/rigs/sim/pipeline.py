@@ -26,7 +26,7 @@ from esm.signals import INDEX
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 9  # pipeline code revision 5
+LAYOUT_VERSION = 9  # pipeline code revision 6
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -52,15 +52,15 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
                      leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
                      depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray,
                      screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
-                     screened: np.ndarray, wcmd: np.ndarray, stack: np.ndarray, alpha: float, a_t: float,
+                     rest: np.ndarray, wcmd: np.ndarray, stack: np.ndarray, alpha: float, a_t: float,
                      b_t: float) -> tuple[int, int]:
     """Up to `n_ticks` ticks of vehicle i (state `buf`): physics, engine rows, guards in
     precedence order; stops after the first tick in which a transition holds or an event is
     raised. Advances `vticks[i]`. Returns (local id of the transition that holds or -1, event
-    bits of the last tick). Guards marked `screened` are skipped on ticks where the leaf's screen
-    passes (they are then known to be false, `esm.mission.screen`). The tick loop lives here so
-    that a whole run between two events is one call (a call per tick with this many arrays costs
-    as much as the physics)."""
+    bits of the last tick). On ticks where the leaf's screen passes, only the guards it does not
+    cover (`rest`) are evaluated: the others are then known to be false (`esm.mission.screen`).
+    The tick loop lives here so that a whole run between two events is one call (a call per tick
+    with this many arrays costs as much as the physics)."""
     lf = leaf[i]
     act = activity[i]
     sc = scoring[i]
@@ -87,12 +87,11 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
         en, ee = values[_ERR_N, i], values[_ERR_N + 1, i]
         values[_ERR_POS, i] = math.sqrt(en * en + ee * ee)
         quiet = s_n > 0 and screen_passes(s_rows, s_bounds, s_n, values, i)
-        for r in range(order.shape[1]):
-            p = order[lf, r]
+        ranked = rest[lf] if quiet else order[lf]
+        for r in range(len(ranked)):
+            p = ranked[r]
             if p < 0:
                 break
-            if quiet and screened[p]:
-                continue
             if event_mask[p] != 0:
                 ok = (ev & event_mask[p]) != 0
             else:
@@ -116,7 +115,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
               leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
               starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
               fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
-              screened: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
+              rest: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
               fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
               sample_truth: np.ndarray) -> int:
     """Advance the batch; return the ticks done (lockstep) or the most any vehicle did.
@@ -128,8 +127,9 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
     event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, TERM_WIDTH)
     and fast_n: (P,) programs that are plain `or`/`and` of comparisons (`guardvm.fast_terms`;
     fast_n = 0: use the stack machine); screen_rows: (n_leaves, MAX_SCREEN, 2), screen_bounds:
-    (n_leaves, MAX_SCREEN, 2), screen_n: (n_leaves,) each leaf's screen, screened: (P,) bool guards
-    covered by it (`esm.mission.screen`; count 0: no screen); vticks: (N,) ticks each vehicle has done (updated).
+    (n_leaves, MAX_SCREEN, 2), screen_n: (n_leaves,) each leaf's screen (`esm.mission.screen`; count 0:
+    no screen), rest: (n_leaves, P) like `order`, the guards it does not cover; vticks: (N,) ticks
+    each vehicle has done (updated).
 
     lockstep: every vehicle advances tick by tick and the call ends after the first tick in which
     any vehicle fired or raised an event (at most `len(samples)` ticks; samples: (T, N_SIGNALS, K)
@@ -157,7 +157,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
                 hit, ev = _advance_vehicle(bufs[i], i, 1, vticks, dt, rng, gains, params, motors, limits, rows,
                                            activity, scoring, values, target, slew, entered_at, attempt_start,
                                            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
-                                           screen_bounds, screen_n, screened, wcmd,
+                                           screen_bounds, screen_n, rest, wcmd,
                                            stack, alpha, a_t, b_t)
                 if hit >= 0 or ev != 0:
                     fired[i] = hit
@@ -181,7 +181,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
             hit, ev = _advance_vehicle(bufs[i], i, limit_ticks - start, vticks, dt, rng, gains, params, motors,
                                        limits, rows, activity, scoring, values, target, slew, entered_at,
                                        attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast,
-                                       fast_n, screen_rows, screen_bounds, screen_n, screened, wcmd, stack,
+                                       fast_n, screen_rows, screen_bounds, screen_n, rest, wcmd, stack,
                                        alpha, a_t, b_t)
             fired[i] = hit
             raised[i] = ev

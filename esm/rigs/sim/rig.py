@@ -177,12 +177,12 @@ class SimRig:
         are raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
         if not self._all_loaded:
             self._check_gains(commands)
-        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, screened = program
+        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = program
         ticks = pipeline.run_ticks(
             self.state, self.rng, self.gains, self.params, self.motors, self.limits, self.rows, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
             np.asarray(commands.running, dtype=np.bool_), values, target, slew, entered_at, attempt_start,
-            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, screened,
+            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest,
             vticks, int(limit_ticks),
             bool(lockstep), self.dt_s, fired, self.events, sample_vehicles, samples, sample_truth)
         return int(ticks), self._decode_events()
