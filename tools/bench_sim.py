@@ -33,7 +33,7 @@ def bench(batch: int, ticks: int, repeats: int, profile_path: str) -> dict[str, 
     cmd = Commands(np.full(batch, Activity.TRACK, dtype=np.int64), sp,
                    np.ones(batch, dtype=bool), np.ones(batch, dtype=bool))
     sig = np.zeros((N_SIGNALS, batch))
-    args = (rig.state, rig.rng, rig.gains, rig.params, rig.motors, rig.limits,
+    args = (rig.state, rig.rng, rig.gains, rig.params, rig.motors, rig.fitness_table,
             cmd.activity, cmd.setpoint, cmd.scoring, cmd.running)
     kernel.step_batch(*args, 10, rig.rows, sig, rig.truth, rig.events)  # warm-up / compile
     rates = []

@@ -10,7 +10,9 @@ Piecewise score of an error magnitude `e` against range `l` and core range `l_c`
 so f(0) = 1, f(l_c) = 1/4 (continuous), f(l) = 0.
 
 Limits array `limits: (14,) float64` in SI (m, rad, m/s, rad/s), order `LIMIT_NAMES`. The
-defaults `DEFAULT_LIMITS` are the paper's values; missions pass their own.
+defaults `DEFAULT_LIMITS` are the paper's values; missions pass their own. The compiled
+`components` take `fitness_table(limits)`: (2, 14), the limits and, per (l, l_c) pair, the two
+slopes 1/(4 (l - l_c)) and 3/(4 l_c), so that a cycle costs multiplications, not nine divisions.
 """
 
 from __future__ import annotations
@@ -52,6 +54,28 @@ def score(e: float, lim: float, core: float) -> float:
     return 3.0 * (core - e) / (4.0 * core) + 0.25
 
 
+@hot(fastmath=False, error_model="numpy", inline="always")
+def score_scaled(e: float, lim: float, core: float, k_out: float, k_in: float) -> float:
+    """`score` with its slopes k_out = 1/(4 (l - l_c)), k_in = 3/(4 l_c) precomputed (equal up
+    to rounding)."""
+    if e > core:
+        v = (lim - e) * k_out
+        return v if v > 0.0 else 0.0
+    return (core - e) * k_in + 0.25
+
+
+def fitness_table(limits: np.ndarray) -> np.ndarray:
+    """(2, N_LIMITS) float64: row 0 the limits; row 1 at each pair (2j, 2j + 1) the slopes
+    1/(4 (l - l_c)) and 3/(4 l_c) of `score_scaled`."""
+    lm = np.asarray(limits, dtype=np.float64)
+    table = np.zeros((2, N_LIMITS))
+    table[0] = lm
+    lim, core = lm[0::2], lm[1::2]
+    table[1, 0::2] = 1.0 / (4.0 * (lim - core))
+    table[1, 1::2] = 3.0 / (4.0 * core)
+    return table
+
+
 @hot(fastmath=False, error_model="numpy")
 def wrap(a: float) -> float:
     """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]: computed as the exact reduction
@@ -59,24 +83,30 @@ def wrap(a: float) -> float:
     return a - _TWO_PI * math.ceil((a - math.pi) * _INV_TWO_PI)
 
 
+@hot(fastmath=False, error_model="numpy", inline="always")
+def _term(e: float, table: np.ndarray, j: int) -> float:
+    """score_scaled of `e` against limit pair (j, j + 1) of `table`."""
+    return score_scaled(e, table[0, j], table[0, j + 1], table[1, j], table[1, j + 1])
+
+
 @hot(fastmath=False, error_model="numpy")
 def components(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,
     vn: float, ve: float, vv: float, p: float, q: float,
-    n_saturated: float, limits: np.ndarray,
+    n_saturated: float, table: np.ndarray,
 ) -> tuple[float, float, float, float, float, float, float, float]:
     """The eight terms of one control cycle, in `COMPONENT_NAMES` order. Errors are
     `setpoint - estimate` (yaw not yet wrapped); `err_roll/err_pitch` against the position loop's
-    attitude setpoints; `n_saturated` is how many of the 4 PID outputs exceeded their limit."""
-    lm = limits
-    fp = score(math.sqrt(err_n * err_n + err_e * err_e), lm[L_P], lm[L_PC])
-    fh = score(abs(err_h), lm[L_H], lm[L_HC])
-    fpsi = score(abs(wrap(err_yaw)), lm[L_PSI], lm[L_PSIC])
-    fa = score(abs(err_roll), lm[L_A], lm[L_AC]) + score(abs(err_pitch), lm[L_A], lm[L_AC])
-    fvh = score(math.sqrt(vn * vn + ve * ve), lm[L_VH], lm[L_VHC])
-    fvv = score(abs(vv), lm[L_VV], lm[L_VVC])
-    fw = score(abs(p), lm[L_W], lm[L_WC]) + score(abs(q), lm[L_W], lm[L_WC])
+    attitude setpoints; `n_saturated` is how many of the 4 PID outputs exceeded their limit;
+    `table` is `fitness_table(limits)`."""
+    fp = _term(math.sqrt(err_n * err_n + err_e * err_e), table, L_P)
+    fh = _term(abs(err_h), table, L_H)
+    fpsi = _term(abs(wrap(err_yaw)), table, L_PSI)
+    fa = _term(abs(err_roll), table, L_A) + _term(abs(err_pitch), table, L_A)
+    fvh = _term(math.sqrt(vn * vn + ve * ve), table, L_VH)
+    fvv = _term(abs(vv), table, L_VV)
+    fw = _term(abs(p), table, L_W) + _term(abs(q), table, L_W)
     fl = 1.0 - n_saturated / N_OUTPUTS
     return fp, fh, fpsi, fa, fvh, fvv, fw, fl
 
@@ -86,11 +116,12 @@ def f_cycle(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,
     vn: float, ve: float, vv: float, p: float, q: float,
-    n_saturated: float, limits: np.ndarray,
+    n_saturated: float, table: np.ndarray,
 ) -> float:
-    """Fitness of one control cycle (max 10): the sum of `components`."""
+    """Fitness of one control cycle (max 10): the sum of `components` (`table`:
+    `fitness_table(limits)`)."""
     fp, fh, fpsi, fa, fvh, fvv, fw, fl = components(err_n, err_e, err_h, err_yaw, err_roll, err_pitch,
-                                                    vn, ve, vv, p, q, n_saturated, limits)
+                                                    vn, ve, vv, p, q, n_saturated, table)
     return fp + fh + fpsi + fa + fvh + fvv + fw + fl
 
 

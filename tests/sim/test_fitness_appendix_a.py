@@ -10,19 +10,22 @@ from esm.fitness.appendix_a import (
     components_np,
     f_cycle,
     f_cycle_np,
+    fitness_table,
     score,
     score_np,
+    score_scaled,
     wrap,
 )
 
 D = math.pi / 180.0
+TABLE = fitness_table(DEFAULT_LIMITS)
 ZERO = dict(err_n=0.0, err_e=0.0, err_h=0.0, err_yaw=0.0, err_roll=0.0, err_pitch=0.0,
             vn=0.0, ve=0.0, vv=0.0, p=0.0, q=0.0, n_saturated=0.0)
 
 
 def cycle(**kw):
     args = {**ZERO, **kw}
-    return f_cycle(*args.values(), DEFAULT_LIMITS)
+    return f_cycle(*args.values(), TABLE)
 
 
 @pytest.mark.parametrize(("e", "expected"), [
@@ -35,6 +38,8 @@ def cycle(**kw):
 ])
 def test_piecewise_score_matches_hand_values(e, expected):
     assert score(e, 0.2, 0.07) == pytest.approx(expected, abs=1e-12)
+    k_out, k_in = 1 / (4 * (0.2 - 0.07)), 3 / (4 * 0.07)
+    assert score_scaled(e, 0.2, 0.07, k_out, k_in) == pytest.approx(expected, abs=1e-12)
     assert float(score_np(np.array(e), 0.2, 0.07)) == pytest.approx(expected, abs=1e-12)
 
 
@@ -76,7 +81,7 @@ def test_numpy_twin_matches_the_numba_scalar():
     args = [rng.normal(0, s, n) for s in (0.1, 0.1, 0.1, 1.0, 0.2, 0.2, 0.5, 0.5, 0.3, 2.0, 2.0)]
     args.append(rng.integers(0, 5, n).astype(float))
     vec = f_cycle_np(*args)
-    scal = np.array([f_cycle(*(a[i] for a in args), DEFAULT_LIMITS) for i in range(n)])
+    scal = np.array([f_cycle(*(a[i] for a in args), TABLE) for i in range(n)])
     np.testing.assert_allclose(vec, scal, rtol=0, atol=1e-12)
     parts = components_np(*args)
     assert set(parts) == {"f_p", "f_h", "f_psi", "f_a", "f_vh", "f_vv", "f_omega", "f_l"}
@@ -93,3 +98,14 @@ def test_wrap_is_atan2_of_sin_cos():
         assert math.sin(w) == pytest.approx(math.sin(ref), abs=1e-12)
         if abs(abs(ref) - math.pi) > 1e-9:
             assert w == pytest.approx(ref, abs=1e-12)
+
+
+def test_the_fitness_table_holds_the_limits_and_the_slopes_of_each_pair():
+    table = fitness_table(DEFAULT_LIMITS)
+    assert table.shape == (2, len(DEFAULT_LIMITS))
+    np.testing.assert_array_equal(table[0], DEFAULT_LIMITS)
+    for j in range(0, len(DEFAULT_LIMITS), 2):
+        lim, core = DEFAULT_LIMITS[j], DEFAULT_LIMITS[j + 1]
+        for e in np.linspace(0.0, 1.5 * lim, 301):
+            assert score_scaled(e, lim, core, table[1, j], table[1, j + 1]) == pytest.approx(
+                score(e, lim, core), abs=1e-15)

@@ -11,7 +11,8 @@ Conventions
 
 Array layouts (see `esm.rigs.sim.layout`): `state: (N_STATE, N) float64` struct-of-arrays,
 `rng: (N,) uint64` one xorshift64* stream per vehicle, `gains: (N, 18)` (esm.control.gains order),
-`params: (N_PARAMS,)`, `motors: (MAX_MOTORS, N_MCOLS)`, `limits: (14,)` (esm.fitness.appendix_a),
+`params: (N_PARAMS,)`, `motors: (MAX_MOTORS, N_MCOLS)`, `lim: (2, 14)` (esm.fitness.appendix_a
+.fitness_table),
 `activity: (N,) int64` (esm.rigs.base.Activity), `setpoint: (4, N)` n, e, h [m], yaw [rad],
 `scoring, running: (N,) bool`, `rows: (22,) int64` signal rows in `esm.signals.RIG_SIGNALS`
 order, `signals: (N_SIGNALS, N)`, `truth: (N_TRUTH, N)`, `events: (N,) int64` bitmask (OR-ed).
@@ -66,7 +67,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 9  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 10  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -571,7 +572,7 @@ def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
 
 @_jit_nrt
 def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
-               motors: np.ndarray, limits: np.ndarray, activity: np.ndarray,
+               motors: np.ndarray, fit_table: np.ndarray, activity: np.ndarray,
                setpoint: np.ndarray, scoring: np.ndarray, running: np.ndarray, n_ticks: int,
                rows: np.ndarray, signals: np.ndarray, truth: np.ndarray,
                events: np.ndarray) -> None:
@@ -595,7 +596,7 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
         g = gains[i]
         ev = 0
         for _t in range(n_ticks):
-            ev |= _tick(buf, rng, i, g, params, motors, limits, act, nsp, esp, hsp, ysp, sc, wcmd,
+            ev |= _tick(buf, rng, i, g, params, motors, fit_table, act, nsp, esp, hsp, ysp, sc, wcmd,
                         alpha, a_t, b_t)
         for k in range(L.N_STATE):
             state[k, i] = buf[k]

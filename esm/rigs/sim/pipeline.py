@@ -26,7 +26,7 @@ from esm.signals import INDEX
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 9  # pipeline code revision 6
+LAYOUT_VERSION = 10  # pipeline code revision 6
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -46,7 +46,7 @@ def _wrap(x: float) -> float:
 
 @hot(nogil=True)
 def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, dt: float, rng: np.ndarray,
-                     gains: np.ndarray, params: np.ndarray, motors: np.ndarray, limits: np.ndarray,
+                     gains: np.ndarray, params: np.ndarray, motors: np.ndarray, fit_table: np.ndarray,
                      rows: np.ndarray, activity: np.ndarray, scoring: np.ndarray, values: np.ndarray,
                      target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
                      leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
@@ -68,7 +68,7 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
     s_rows, s_bounds, s_n = screen_rows[lf], screen_bounds[lf], screen_n[lf]
     for _ in range(n_ticks):
         t = (vticks[i] + 1) * dt
-        ev = tick_inline(buf, rng, i, g, params, motors, limits, act, values[_NSP, i],
+        ev = tick_inline(buf, rng, i, g, params, motors, fit_table, act, values[_NSP, i],
                    values[_NSP + 1, i], values[_NSP + 2, i], values[_YSP, i], sc, wcmd, alpha, a_t, b_t)
         vticks[i] += 1
         _write_signals(buf, i, rows, values)
@@ -109,7 +109,7 @@ def _advance_vehicle(buf: np.ndarray, i: int, n_ticks: int, vticks: np.ndarray, 
 
 @numba.njit(cache=True, nogil=True)
 def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
-              motors: np.ndarray, limits: np.ndarray, rows: np.ndarray, truth: np.ndarray,
+              motors: np.ndarray, fit_table: np.ndarray, rows: np.ndarray, truth: np.ndarray,
               activity: np.ndarray, scoring: np.ndarray, running: np.ndarray, values: np.ndarray,
               target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
               leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
@@ -154,7 +154,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
             for i in range(n):
                 if not running[i]:
                     continue
-                hit, ev = _advance_vehicle(bufs[i], i, 1, vticks, dt, rng, gains, params, motors, limits, rows,
+                hit, ev = _advance_vehicle(bufs[i], i, 1, vticks, dt, rng, gains, params, motors, fit_table, rows,
                                            activity, scoring, values, target, slew, entered_at, attempt_start,
                                            leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
                                            screen_bounds, screen_n, rest, wcmd,
@@ -179,7 +179,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
                 continue
             start = vticks[i]
             hit, ev = _advance_vehicle(bufs[i], i, limit_ticks - start, vticks, dt, rng, gains, params, motors,
-                                       limits, rows, activity, scoring, values, target, slew, entered_at,
+                                       fit_table, rows, activity, scoring, values, target, slew, entered_at,
                                        attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast,
                                        fast_n, screen_rows, screen_bounds, screen_n, rest, wcmd, stack,
                                        alpha, a_t, b_t)

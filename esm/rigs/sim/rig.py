@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS
+from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, fitness_table
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent
 from esm.rigs.sim import kernel, pipeline
 from esm.rigs.sim import layout as L
@@ -68,6 +68,7 @@ class SimRig:
         if self.limits.shape != (N_LIMITS,):
             raise ValueError(
                 f"fitness_limits: expected shape ({N_LIMITS},), got {self.limits.shape}")
+        self.fitness_table = fitness_table(self.limits)  # what the kernel reads (appendix_a)
         self.rows = np.array([INDEX[n] for n in _KERNEL_ORDER], dtype=np.int64)
         self.capabilities = RigCapabilities(
             max_batch=1_000_000, realtime=False, events=tuple(L.EVENT_BITS))
@@ -121,6 +122,7 @@ class SimRig:
         if not tether_length_m > 0.0 or attach_below_centre_m < 0.0:
             raise ValueError(f"tether: length {tether_length_m} m, attachment {attach_below_centre_m} m")
         self.limits = lim
+        self.fitness_table = fitness_table(lim)
         self.tether_length_m = float(tether_length_m)
         self.params[L.P_TETHER_DZ] = float(attach_below_centre_m)
         if self.batch:
@@ -152,7 +154,7 @@ class SimRig:
             self._check_gains(commands)
         self.events[:] = 0
         kernel.step_batch(
-            self.state, self.rng, self.gains, self.params, self.motors, self.limits,
+            self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table,
             np.asarray(commands.activity, dtype=np.int64),
             np.ascontiguousarray(commands.setpoint, dtype=np.float64),
             np.asarray(commands.scoring, dtype=np.bool_),
@@ -179,7 +181,7 @@ class SimRig:
             self._check_gains(commands)
         order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = program
         ticks = pipeline.run_ticks(
-            self.state, self.rng, self.gains, self.params, self.motors, self.limits, self.rows, self.truth,
+            self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table, self.rows, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
             np.asarray(commands.running, dtype=np.bool_), values, target, slew, entered_at, attempt_start,
             leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest,
