@@ -24,6 +24,24 @@ class EsmState(NestedState):
 
 class EsmMachine(HierarchicalMachine):
     state_cls = EsmState
+    #: memo of `get_state` per (scope, name), switched on once the machine is fully built
+    _state_memo: dict[tuple[int, Any], Any] | None = None
+
+    def get_state(self, state: Any, hint: Any = None) -> Any:
+        """`HierarchicalMachine.get_state`, memoised once the machine is built. It resolves a name
+        by walking the scope stack (split on the separator, a context-manager scope change per
+        level, a fallback walk from the root); a trigger asks it ~18 times, ~30 % of the
+        trigger's cost. The answer depends only on the current scope and the name, and the
+        state tree no longer changes after `build_machine`."""
+        memo = self._state_memo
+        if memo is None or hint is not None or not isinstance(state, (str, list, tuple)):
+            return super().get_state(state, hint)
+        key = (id(self.scoped), state if isinstance(state, str) else tuple(state))
+        found = memo.get(key)
+        if found is None:
+            found = super().get_state(state if isinstance(state, str) else list(state))
+            memo[key] = found
+        return found
 
 
 class VehicleModel:
@@ -99,4 +117,5 @@ def build_machine(tree: StateTree, transitions: list[TransitionNode], models: li
     machine.add_transition("start", BOOT, tree.initial)
     for g, tr in enumerate(transitions):
         machine.add_transition(f"t{g}", tr.owner, tr.target)
+    machine._state_memo = {}  # the tree is complete: state lookups may be memoised
     return machine
