@@ -504,10 +504,12 @@ def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.nd
 
 
 #: one control tick of one vehicle (module docstring). Two dispatchers of one function: the
-#: compiled pipeline inlines its body (an array is passed as seven words, so a call with eight of
-#: them costs ~15 % of the pipeline's tick), while `step_batch` runs faster calling it
+#: compiled pipeline has LLVM inline its body (`forceinline`: an array is passed as seven words,
+#: so a call with eight of them cost ~4 % of the pipeline's throughput), while `step_batch` runs
+#: faster calling it. numba's own IR inlining (`inline="always"`) is as fast but doubled the
+#: one-time compilation (~20 s instead of ~10 s)
 _tick = _jit(_tick_impl)
-tick_inline = _jit_inline(_tick_impl)
+tick_inline = hot(fastmath=False, error_model="numpy", forceinline=True)(_tick_impl)
 
 
 #: the state row of each rig signal, in `esm.signals.RIG_SIGNALS` order (see `_write_signals`)
