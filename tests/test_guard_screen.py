@@ -97,25 +97,34 @@ def _guard(draw: st.DrawFn, depth: int = 0) -> str:
     return f"({draw(_guard(depth + 1))}){join}({draw(_guard(depth + 1))})"
 
 
-_VALUE = st.one_of(st.sampled_from([0.0, 0.5, 1.0, 1.5, -0.5, -1.0, -1.5, math.nan, math.inf]),
+_VALUE = st.one_of(st.sampled_from([0.0, -0.0, 0.5, 1.0, 1.5, -0.5, -1.0, -1.5, 5e-324, math.nan, math.inf,
+                                    -math.inf, math.nextafter(1.0, 2.0), math.nextafter(0.5, 0.0)]),
                    st.floats(-3, 3, allow_nan=False))
 
 
 @settings(max_examples=400, deadline=None)
-@given(text=_guard(), values=st.lists(_VALUE, min_size=8, max_size=8))
-def test_a_passing_screen_implies_the_guard_is_false(text: str, values: list[float]) -> None:
-    guard = compile_guard(text)
-    intervals = screen_terms(guard.ops, guard.args, T_STATE)
-    if intervals is None:
+@given(texts=st.lists(_guard(), min_size=1, max_size=3), values=st.lists(_VALUE, min_size=8, max_size=8))
+def test_a_passing_screen_implies_the_guard_is_false(texts: list[str], values: list[float]) -> None:
+    """One state's screen merges the intervals of all its screenable guards: when it passes,
+    every one of them is false."""
+    guards = [compile_guard(t) for t in texts]
+    found = [screen_terms(g.ops, g.args, T_STATE) for g in guards]
+    screened = [g for g, f in zip(guards, found, strict=True) if f is not None]
+    if not screened:
         return
     table = np.zeros((N_SIGNALS, 1))
     for name, value in zip([*_SIGS, "tether_length", "t_state", "tracking"], values, strict=True):
         table[INDEX[name], 0] = value
     rows, bounds = np.zeros((MAX_SCREEN, 2), np.int64), np.zeros((MAX_SCREEN, 2))
-    merged = merge(intervals)
+    merged = merge([iv for f in found if f is not None for iv in f])
     pack(merged, rows, bounds)
     if screen_passes(rows, bounds, len(merged), table, 0):
-        assert not guard.evaluate(table)[0], (text, values)
+        for guard in screened:
+            assert not guard.evaluate(table)[0], (guard.text, values)
+
+
+def test_a_nan_bound_gives_no_screen() -> None:
+    assert _screen("h > 0 m / 0") is None
 
 
 def test_a_nan_signal_fails_the_screen() -> None:

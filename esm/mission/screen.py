@@ -135,7 +135,10 @@ def screen_terms(ops: np.ndarray, args: np.ndarray, excluded_rows: frozenset[int
     tree = _tree(np.asarray(ops), np.asarray(args))
     if tree is not None and tree.op is Op.CONST and tree.arg == 0.0:
         return []  # never holds (an `on:` event the rig cannot raise)
-    return None if tree is None else _false_when(tree, excluded_rows)
+    found = None if tree is None else _false_when(tree, excluded_rows)
+    if found is not None and any(math.isnan(iv.lo) or math.isnan(iv.hi) for iv in found):
+        return None  # a nan bound (`h > 0 m / 0`) would vanish in `merge`'s max/min: no screen
+    return found
 
 
 def merge(intervals: list[Interval]) -> list[Interval]:
