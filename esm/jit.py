@@ -5,7 +5,8 @@
 every array argument and every view taken costs an atomic increment/decrement pair per call: a
 profile of the sim tick showed 20 % of its time in those two instructions. Without it, such a
 function must not allocate (numba refuses `np.empty` and friends there), so entry points that
-need scratch arrays use plain `numba.njit` and call `hot` functions.
+need scratch arrays use plain `numba.njit` and call `hot` functions. Should a numba release drop
+the flag, `hot` falls back to plain `njit` (same results, slower) rather than failing to import.
 """
 
 from __future__ import annotations
@@ -15,6 +16,19 @@ from typing import Any
 import numba
 
 
+def _flag_supported() -> bool:
+    """numba accepts unknown options at decoration and fails at compile time: ask its CPU
+    target's option table instead."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:
+        return False
+    return hasattr(CPUTargetOptions, "_nrt")
+
+
+_NO_RC: dict[str, Any] = {"_nrt": False} if _flag_supported() else {}
+
+
 def hot(**options: Any) -> Any:
     """Decorator: `numba.njit(cache=True, **options)` without reference counting."""
-    return numba.njit(cache=True, _nrt=False, **options)  # type: ignore[call-overload]
+    return numba.njit(cache=True, **_NO_RC, **options)  # type: ignore[call-overload]
