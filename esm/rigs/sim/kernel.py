@@ -11,9 +11,9 @@ Conventions
 
 Array layouts (see `esm.rigs.sim.layout`): `state: (N_STATE, N) float64` struct-of-arrays,
 `rng: (N,) uint64` one xorshift64* stream per vehicle, `gains: (N, 18)` (esm.control.gains order),
-`params: (N_PARAMS,)`, `motors: (MAX_MOTORS, N_MCOLS)`, `lim: (2, 14)` (esm.fitness.appendix_a
-.fitness_table),
-`activity: (N,) int64` (esm.rigs.base.Activity), `setpoint: (4, N)` n, e, h [m], yaw [rad],
+`params: (N_PARAMS,)`, `motors: (MAX_MOTORS, N_MCOLS)`, `fit_table: (2, 14)`
+(`esm.fitness.appendix_a.fitness_table`), `activity: (N,) int64` (esm.rigs.base.Activity),
+`setpoint: (4, N)` n, e, h [m], yaw [rad],
 `scoring, running: (N,) bool`, `rows: (22,) int64` signal rows in `esm.signals.RIG_SIGNALS`
 order, `signals: (N_SIGNALS, N)`, `truth: (N_TRUTH, N)`, `events: (N,) int64` bitmask (OR-ed).
 
