@@ -67,7 +67,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 12  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 13  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 _U53 = 1.0 / 9007199254740992.0
@@ -152,6 +152,23 @@ def ground_effect(rotor_r: float, z: float, cap: float) -> float:
         return cap
     ge = z2 / d
     return cap if ge >= cap else ge
+
+
+@_jit_inline
+def _fault_starts(s: np.ndarray, rng: np.ndarray, i: int, timer: int, flag: int, rate_hz: float,
+                  duration_s: float, dt: float) -> bool:
+    """One intermittent fault: while state row `timer` [s] runs down, row `flag` is 0 (back to 1
+    when it expires); otherwise a fault starts with probability rate_hz * dt this tick (True)."""
+    if s[timer] > 0.0:
+        s[timer] -= dt
+        if s[timer] <= 0.0:
+            s[timer] = 0.0
+            s[flag] = 1.0
+    elif rate_hz > 0.0 and _rand(rng, i) < rate_hz * dt:
+        s[timer] = duration_s
+        s[flag] = 0.0
+        return True
+    return False
 
 
 @_jit
@@ -442,23 +459,9 @@ def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.nd
             vf += prm[L.P_CF_K2] * innov
     s[L.S_RF_ACC], s[L.S_HF], s[L.S_VF] = acc, hf, vf
     # faults: camera dropout (LED obscured) and link drops
-    if s[L.S_DROP_T] > 0.0:
-        s[L.S_DROP_T] -= dt
-        if s[L.S_DROP_T] <= 0.0:
-            s[L.S_DROP_T] = 0.0
-            s[L.S_TRACKING] = 1.0
-    elif prm[L.P_DROP_RATE] > 0.0 and _rand(rng, i) < prm[L.P_DROP_RATE] * dt:
-        s[L.S_DROP_T] = prm[L.P_DROP_DUR]
-        s[L.S_TRACKING] = 0.0
+    if _fault_starts(s, rng, i, L.S_DROP_T, L.S_TRACKING, prm[L.P_DROP_RATE], prm[L.P_DROP_DUR], dt):
         ev |= L.EV_TRACKING_LOST
-    if s[L.S_LINK_T] > 0.0:
-        s[L.S_LINK_T] -= dt
-        if s[L.S_LINK_T] <= 0.0:
-            s[L.S_LINK_T] = 0.0
-            s[L.S_LINK] = 1.0
-    elif prm[L.P_LINK_RATE] > 0.0 and _rand(rng, i) < prm[L.P_LINK_RATE] * dt:
-        s[L.S_LINK_T] = prm[L.P_LINK_DUR]
-        s[L.S_LINK] = 0.0
+    if _fault_starts(s, rng, i, L.S_LINK_T, L.S_LINK, prm[L.P_LINK_RATE], prm[L.P_LINK_DUR], dt):
         ev |= L.EV_LINK_LOST
     # camera: truth delayed through a ring buffer, 60 Hz frames, noise
     idx = int(s[L.S_RING_IDX])

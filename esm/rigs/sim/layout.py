@@ -12,7 +12,7 @@ jitted function's own source file (not on what it calls or reads), so `kernel.py
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 12
+LAYOUT_VERSION = 13
 
 MAX_MOTORS = 8
 
