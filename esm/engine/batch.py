@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from esm.engine.clock import Clock, SimClock
-from esm.engine.machine import borrow_machine, return_machine
+from esm.engine.machine import borrow_machine, fire, return_machine
 from esm.engine.observer import Observer
 from esm.engine.records import Attempt, Outcome, VehicleRecord
 from esm.mission.guards import Guard, compiled_guard
@@ -99,6 +99,7 @@ class BatchEngine:
         rig.configure_stage(tether.length, tether.attach_below_centre, limits)
 
         self.transitions: list[TransitionNode] = [t for s in self.tree.states.values() for t in s.transitions]
+        self._trigger_names = [f"t{g}" for g in range(len(self.transitions))]
         self._guards: list[Guard | None] = []
         for tr in self.transitions:
             if tr.guard is None or tr.trigger is Trigger.ON:
@@ -147,7 +148,7 @@ class BatchEngine:
 
     def start(self) -> None:
         for model in self.models:
-            model.trigger("start")
+            fire(self.machine, model, "start", self._hooks)
         for obs in self.observers:
             obs.on_start(self)
 
@@ -395,7 +396,7 @@ class BatchEngine:
             outcome = Outcome(tr.record.value)
             self._close_attempt(vehicle, outcome, tr.reason)
         self.transitions_fired += 1
-        self.models[vehicle].trigger(f"t{g}")
+        fire(self.machine, self.models[vehicle], self._trigger_names[g], self._hooks)
 
     # -- callbacks from transitions -----------------------------------------------------------------
 

@@ -4,6 +4,12 @@ One machine serves every vehicle of a batch; each vehicle is its own model objec
 named `t<g>` after the engine's global transition index and are fired only by the engine, only
 for the vehicles whose guard held (never one per tick). Names use `/` as separator, because the
 library's default `_` breaks state names such as `motors_off`.
+
+The engine fires through `fire`, which memoises each route: the machine has no conditions, no
+`prepare`/`before`/`after` callbacks and only the engine's enter/exit hooks, so what a trigger
+does from a given state (which hooks run in which order, the state it ends in) is fixed once the
+machine is built. The first firing of (state, trigger) runs `transitions` itself and records the
+hook calls; later ones replay them (~3 µs instead of ~40 µs per trigger).
 """
 
 from __future__ import annotations
@@ -26,6 +32,8 @@ class EsmMachine(HierarchicalMachine):
     state_cls = EsmState
     #: memo of `get_state` per (scope, name), switched on once the machine is fully built
     _state_memo: dict[tuple[int, Any], Any] | None = None
+    #: memo of `fire`: (state, trigger) -> Route
+    routes: dict[tuple[str, str], Route]
 
     def get_state(self, state: Any, hint: Any = None) -> Any:
         """`HierarchicalMachine.get_state`, memoised once the machine is built. It resolves a name
@@ -61,10 +69,56 @@ Hook = Callable[[int, str], None]
 
 
 class Hooks:
-    """Where a machine's state callbacks go; rebound to each engine that borrows the machine."""
+    """Where a machine's state callbacks go; rebound to each engine that borrows the machine.
+    While `tape` is a list, each call is also appended to it as (is_enter, path)."""
 
     def __init__(self, on_enter: Hook, on_exit: Hook):
         self.on_enter, self.on_exit = on_enter, on_exit
+        self.tape: list[tuple[bool, str]] | None = None
+
+    def enter(self, vehicle: int, path: str) -> None:
+        if self.tape is not None:
+            self.tape.append((True, path))
+        self.on_enter(vehicle, path)
+
+    def exit(self, vehicle: int, path: str) -> None:
+        if self.tape is not None:
+            self.tape.append((False, path))
+        self.on_exit(vehicle, path)
+
+
+#: what one trigger does from one state: the state it ends in, and the hook calls in order
+Route = tuple[str, tuple[tuple[bool, str], ...]]
+
+
+def fire(machine: EsmMachine, model: VehicleModel, trigger: str, hooks: Hooks) -> None:
+    """`model.trigger(trigger)`, replaying the memoised route of (model.state, trigger) when
+    there is one (module docstring). As in `transitions`, exit hooks run before the state
+    changes and enter hooks after."""
+    key = (model.state, trigger)
+    route = machine.routes.get(key)
+    if route is None:
+        hooks.tape = []
+        try:
+            model.trigger(trigger)
+            route = (model.state, tuple(hooks.tape))
+        finally:
+            hooks.tape = None
+        machine.routes[key] = route
+        return
+    state, calls = route
+    k = 0
+    for is_enter, path in calls:
+        if is_enter:
+            break
+        hooks.on_exit(model.index, path)
+        k += 1
+    model.state = state
+    for is_enter, path in calls[k:]:
+        if is_enter:
+            hooks.on_enter(model.index, path)
+        else:
+            hooks.on_exit(model.index, path)
 
 
 _POOL: dict[tuple[int, int], list[tuple[StateTree, EsmMachine, list[VehicleModel], Hooks]]] = {}
@@ -101,8 +155,8 @@ def build_machine(tree: StateTree, transitions: list[TransitionNode], models: li
         node = tree.states[path]
         cfg: dict[str, Any] = {
             "name": node.name,
-            "on_enter": [lambda ev, p=path: hooks.on_enter(ev.model.index, p)],
-            "on_exit": [lambda ev, p=path: hooks.on_exit(ev.model.index, p)],
+            "on_enter": [lambda ev, p=path: hooks.enter(ev.model.index, p)],
+            "on_exit": [lambda ev, p=path: hooks.exit(ev.model.index, p)],
         }
         if node.kind is Kind.COMPOUND:
             cfg["children"] = [config(c) for c in node.children]
@@ -117,5 +171,6 @@ def build_machine(tree: StateTree, transitions: list[TransitionNode], models: li
     machine.add_transition("start", BOOT, tree.initial)
     for g, tr in enumerate(transitions):
         machine.add_transition(f"t{g}", tr.owner, tr.target)
-    machine._state_memo = {}  # the tree is complete: state lookups may be memoised
+    machine._state_memo = {}  # the tree is complete: state lookups and routes may be memoised
+    machine.routes = {}
     return machine
