@@ -9,6 +9,17 @@ Conventions
 - The tether anchor is the floor centre (0, 0, 0); the attachment point is `tether_offset`
   below the centre along body z.
 
+Lane blocks: the tick runs on blocks of `LANES` vehicles side by side, `X: (N_BLOCK * LANES,)`
+float64 with row r of lane i at `X[r * LANES + i]` (`esm.rigs.sim.layout`: the state rows, then
+each lane's gains, setpoint, activity, scoring, the motor table and the tick's scratch rows). With
+the row stride a compile-time constant LLVM can prove that rows do not overlap, so the arithmetic
+phases of the tick (controller, rigid body, tether, current, fitness) compile to SIMD over the
+lanes; the phases that call libm (fan, landing, sensing) or draw random numbers loop over the
+lanes in scalar code. Every lane does exactly the operations a lone vehicle would, in the same
+order (no FMA contraction, no reassociation), so results are bit-identical in any lane of any
+block. Blocks are filled by `load_lane` and read back by `store_lane`; unused lanes carry a copy
+of a real vehicle and are never read back.
+
 Array layouts (see `esm.rigs.sim.layout`): `state: (N_STATE, N) float64` struct-of-arrays,
 `rng: (N,) uint64` one xorshift64* stream per vehicle, `gains: (N, 18)` (esm.control.gains order),
 `params: (N_PARAMS,)`, `motors: (MAX_MOTORS, N_MCOLS)`, `fit_table: (2, 14)`
@@ -67,22 +78,24 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 13  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 14  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
+W = L.LANES
 _U53 = 1.0 / 9007199254740992.0
 _SQRT3 = math.sqrt(3.0)
 _TWO_PI = 2.0 * math.pi
 
-# per-tick functions: no reference counting (esm.jit); the batch entry points allocate scratch
+# per-tick functions: no reference counting (esm.jit), inlined by LLVM into the lane loops so that
+# those are straight-line code it can vectorise; the batch entry points allocate scratch
 _jit_nrt = numba.njit(cache=True, fastmath=False, error_model="numpy")
 _jit = hot(fastmath=False, error_model="numpy")
-_jit_inline = hot(fastmath=False, error_model="numpy", inline="always")
+_jit_inline = hot(fastmath=False, error_model="numpy", forceinline=True)
 
 
-@_jit
+@_jit_inline
 def _rand(rng: np.ndarray, i: int) -> float:
-    """Uniform [0, 1) from vehicle i's xorshift64* stream."""
+    """Uniform [0, 1) from lane i's xorshift64* stream."""
     x = rng[i]
     x ^= x >> np.uint64(12)
     x ^= x << np.uint64(25)
@@ -91,7 +104,7 @@ def _rand(rng: np.ndarray, i: int) -> float:
     return float((x * np.uint64(0x2545F4914F6CDD1D)) >> np.uint64(11)) * _U53
 
 
-@_jit
+@_jit_inline
 def _gauss(rng: np.ndarray, i: int) -> float:
     """Approximately standard normal: Irwin-Hall sum of the four 16-bit fields of one draw,
     rescaled to unit variance (tails at 3.46 sigma)."""
@@ -107,7 +120,7 @@ def _gauss(rng: np.ndarray, i: int) -> float:
     return (float(tot) + 2.0) * (1.0 / 65536.0) * _SQRT3 - 2.0 * _SQRT3
 
 
-@_jit
+@_jit_inline
 def wrap_fast(a: float) -> float:
     """Same as wrap() (atan2(sin, cos)) up to rounding, without transcendental calls."""
     while a > math.pi:
@@ -117,7 +130,7 @@ def wrap_fast(a: float) -> float:
     return a
 
 
-@_jit
+@_jit_inline
 def _clamp(x: float, lim: float) -> float:
     if x > lim:
         return lim
@@ -126,7 +139,7 @@ def _clamp(x: float, lim: float) -> float:
     return x
 
 
-@_jit
+@_jit_inline
 def _pid(e: float, de: float, integ: float, kp: float, ki: float, kd: float,
          lim: float, dt: float) -> tuple[float, float, int]:
     """One PID update: returns (clamped output, new integral, 1 if saturated)."""
@@ -155,170 +168,199 @@ def ground_effect(rotor_r: float, z: float, cap: float) -> float:
 
 
 @_jit_inline
-def _fault_starts(s: np.ndarray, rng: np.ndarray, i: int, timer: int, flag: int, rate_hz: float,
+def _fault_starts(X: np.ndarray, rng: np.ndarray, i: int, timer: int, flag: int, rate_hz: float,
                   duration_s: float, dt: float) -> bool:
     """One intermittent fault: while state row `timer` [s] runs down, row `flag` is 0 (back to 1
     when it expires); otherwise a fault starts with probability rate_hz * dt this tick (True)."""
-    if s[timer] > 0.0:
-        s[timer] -= dt
-        if s[timer] <= 0.0:
-            s[timer] = 0.0
-            s[flag] = 1.0
+    t, f = timer * W + i, flag * W + i
+    if X[t] > 0.0:
+        X[t] -= dt
+        if X[t] <= 0.0:
+            X[t] = 0.0
+            X[f] = 1.0
     elif rate_hz > 0.0 and _rand(rng, i) < rate_hz * dt:
-        s[timer] = duration_s
-        s[flag] = 0.0
+        X[t] = duration_s
+        X[f] = 0.0
         return True
     return False
 
 
-@_jit
-def reset_vehicle(s: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> None:
-    """Start pose: centre of the floor, landed, disarmed, yaw uniform in +-reset_yaw; estimators,
-    controller and fitness cleared. Fan phase, turbulence, tether length and RNG are kept."""
+@_jit_inline
+def reset_lane(X: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> None:
+    """Start pose of lane i: centre of the floor, landed, disarmed, yaw uniform in +-reset_yaw;
+    estimators, controller and fitness cleared. Fan phase, turbulence, tether length and RNG are
+    kept."""
     yaw = (2.0 * _rand(rng, i) - 1.0) * prm[L.P_RESET_YAW]
     h0 = prm[L.P_H_REST]
     for k in range(L.S_PN, L.S_FAN_PHASE):
-        s[k] = 0.0
-    s[L.S_PD] = -h0
-    s[L.S_QW] = math.cos(0.5 * yaw)
-    s[L.S_QZ] = math.sin(0.5 * yaw)
+        X[k * W + i] = 0.0
+    X[L.S_PD * W + i] = -h0
+    X[L.S_QW * W + i] = math.cos(0.5 * yaw)
+    X[L.S_QZ * W + i] = math.sin(0.5 * yaw)
     for k in range(L.S_TENSION, L.N_STATE):
         if k != L.S_TETHER_L:
-            s[k] = 0.0
-    s[L.S_LANDED] = 1.0
-    s[L.S_YAW] = yaw
-    s[L.S_PREV_YAW] = yaw
-    s[L.S_HF] = h0
-    s[L.S_HIST_COUNT] = 5.0
+            X[k * W + i] = 0.0
+    X[L.S_LANDED * W + i] = 1.0
+    X[L.S_YAW * W + i] = yaw
+    X[L.S_PREV_YAW * W + i] = yaw
+    X[L.S_HF * W + i] = h0
+    X[L.S_HIST_COUNT * W + i] = 5.0
     for k in range(5):
-        s[L.S_HIST_H + k] = h0
-    s[L.S_TRACKING] = 1.0
-    s[L.S_LINK] = 1.0
+        X[(L.S_HIST_H + k) * W + i] = h0
+    X[L.S_TRACKING * W + i] = 1.0
+    X[L.S_LINK * W + i] = 1.0
 
 
-def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.ndarray,
-          mot: np.ndarray, lim: np.ndarray, act: int, nsp: float, esp: float, hsp: float,
-          ysp: float, scoring: bool, wcmd: np.ndarray, alpha: float, a_t: float,
-          b_t: float) -> int:
-    ev = 0
+@_jit_inline
+def _wind_and_flags(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, a_t: float,
+                    b_t: float) -> None:
+    """Scalar phase before the controller: reset, armed/flying flags, cos/sin of the measured yaw,
+    fan wind and turbulence (rows B_WIND)."""
     dt = prm[L.P_DT]
-    nmot = int(prm[L.P_NMOT])
-    if act == RESET:
-        reset_vehicle(s, rng, i, prm)
-        ev |= L.EV_RESET_DONE
-    armed = ARM <= act <= LAND  # ARM, CLIMB, TRACK, LAND
-    s[L.S_ARMED] = 1.0 if armed else 0.0
-    flying = CLIMB <= act <= TRACK or (act == LAND and s[L.S_LANDED] == 0.0)
+    for i in range(nl):
+        e = 0
+        act = int(X[L.B_ACT * W + i])
+        if act == RESET:
+            reset_lane(X, rng, i, prm)
+            e |= L.EV_RESET_DONE
+        ev[i] = e
+        armed = ARM <= act <= LAND  # ARM, CLIMB, TRACK, LAND
+        X[L.S_ARMED * W + i] = 1.0 if armed else 0.0
+        flying = CLIMB <= act <= TRACK or (act == LAND and X[L.S_LANDED * W + i] == 0.0)
+        X[L.B_FLYING * W + i] = 1.0 if flying else 0.0
+        if flying:
+            yaw = X[L.S_YAW * W + i]
+            X[L.B_CY * W + i], X[L.B_SY * W + i] = math.cos(yaw), math.sin(yaw)
+        # fan: phase never reset; (cos, sin) of 2 pi phase rotated by the per-tick advance and
+        # renormalised (one Newton step), equal to cos/sin(2 pi phase) to rounding
+        ph = X[L.S_FAN_PHASE * W + i] + dt / prm[L.P_FAN_PERIOD]
+        X[L.S_FAN_PHASE * W + i] = ph - math.floor(ph)
+        fc, fs = X[L.S_FAN_COS * W + i], X[L.S_FAN_SIN * W + i]
+        rc, rs = prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S]
+        fc, fs = fc * rc - fs * rs, fs * rc + fc * rs
+        norm = 1.5 - 0.5 * (fc * fc + fs * fs)
+        X[L.S_FAN_COS * W + i], X[L.S_FAN_SIN * W + i] = fc * norm, fs * norm
+        az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * X[L.S_FAN_SIN * W + i]
+        dn, de_ = X[L.S_PN * W + i] - prm[L.P_FAN_N], X[L.S_PE * W + i] - prm[L.P_FAN_E]
+        dist_fan = math.sqrt(dn * dn + de_ * de_)
+        un, ue = (dn / dist_fan, de_ / dist_fan) if dist_fan > 0.0 else (1.0, 0.0)
+        bearing = math.atan2(de_, dn)
+        dev = wrap_fast(bearing - az) / prm[L.P_FAN_BEAM]
+        wmag = prm[L.P_FAN_SPEED] * math.exp(-0.5 * dev * dev)
+        tn = a_t * X[L.S_TURB_N * W + i] + b_t * _gauss(rng, i)
+        te = a_t * X[L.S_TURB_E * W + i] + b_t * _gauss(rng, i)
+        td = a_t * X[L.S_TURB_D * W + i] + b_t * _gauss(rng, i)
+        X[L.S_TURB_N * W + i], X[L.S_TURB_E * W + i], X[L.S_TURB_D * W + i] = tn, te, td
+        ts = prm[L.P_TURB_SIGMA] * wmag
+        X[L.B_WIND * W + i] = wmag * un + ts * tn
+        X[(L.B_WIND + 1) * W + i] = wmag * ue + ts * te
+        X[(L.B_WIND + 2) * W + i] = ts * td
 
-    # ------------------------------------------------------------ controller (nested PID)
-    lo, hi = prm[L.P_PWM_MIN], prm[L.P_PWM_MAX]
-    widle, wmax = prm[L.P_WIDLE], prm[L.P_WMAX]
+
+@_jit_inline
+def _controller(X: np.ndarray, nl: int, dt: float, lo: float, hi: float, widle: float, wmax: float,
+                dlim: float, ea: float, ep: float, eh_lim: float, tilt: float, trim: float,
+                nmot: int) -> None:
+    """Vector phase: the nested PID, mixer and PWM clamp of every lane (module docstring of the
+    model); lanes that are not flying get zeroed loops and idle (armed) or stopped motors."""
     w_per_pwm = (wmax - widle) / (hi - lo)
-    nsat = 0
-    if flying:
-        dlim = prm[L.P_DELTA_LIM]
-        ea, ep = prm[L.P_ERR_ATT], prm[L.P_ERR_POS]
-        roll, pitch, yaw = s[L.S_ROLL], s[L.S_PITCH], s[L.S_YAW]
-        en = _clamp(nsp - s[L.S_N_EST], ep)
-        ee = _clamp(esp - s[L.S_E_EST], ep)
-        cy, sy = math.cos(yaw), math.sin(yaw)
+    for i in range(nl):
+        fly = X[L.B_FLYING * W + i] == 1.0
+        armed = X[L.S_ARMED * W + i] == 1.0
+        act = X[L.B_ACT * W + i]
+        g = L.B_GAIN * W + i
+        roll, pitch, yaw = X[L.S_ROLL * W + i], X[L.S_PITCH * W + i], X[L.S_YAW * W + i]
+        en = _clamp(X[L.B_SP * W + i] - X[L.S_N_EST * W + i], ep)
+        ee = _clamp(X[(L.B_SP + 1) * W + i] - X[L.S_E_EST * W + i], ep)
+        cy, sy = X[L.B_CY * W + i], X[L.B_SY * W + i]
         ex, ey = cy * en + sy * ee, -sy * en + cy * ee
-        vx = cy * s[L.S_VN_EST] + sy * s[L.S_VE_EST]
-        vy = -sy * s[L.S_VN_EST] + cy * s[L.S_VE_EST]
-        tilt = prm[L.P_TILT_SP]
-        ox, s[L.S_I_N], _ = _pid(ex, -vx, s[L.S_I_N], g[12], g[13], g[14], tilt, dt)
-        oy, s[L.S_I_E], _ = _pid(ey, -vy, s[L.S_I_E], g[15], g[16], g[17], tilt, dt)
+        vx = cy * X[L.S_VN_EST * W + i] + sy * X[L.S_VE_EST * W + i]
+        vy = -sy * X[L.S_VN_EST * W + i] + cy * X[L.S_VE_EST * W + i]
+        ox, i_n, _ = _pid(ex, -vx, X[L.S_I_N * W + i], X[g + 12 * W], X[g + 13 * W], X[g + 14 * W],
+                          tilt, dt)
+        oy, i_e, _ = _pid(ey, -vy, X[L.S_I_E * W + i], X[g + 15 * W], X[g + 16 * W], X[g + 17 * W],
+                          tilt, dt)
         pitch_sp, roll_sp = -ox, oy
-        s[L.S_ROLL_SP], s[L.S_PITCH_SP] = roll_sp, pitch_sp
-        d_roll, s[L.S_I_ROLL], sr = _pid(_clamp(roll_sp - roll, ea), -s[L.S_P], s[L.S_I_ROLL],
-                                         g[0], g[1], g[2], dlim, dt)
-        d_pitch, s[L.S_I_PITCH], sp = _pid(_clamp(pitch_sp - pitch, ea), -s[L.S_Q],
-                                           s[L.S_I_PITCH], g[3], g[4], g[5], dlim, dt)
-        d_yaw, s[L.S_I_YAW], sw = _pid(_clamp(wrap_fast(ysp - yaw), ea), -s[L.S_R], s[L.S_I_YAW],
-                                       g[6], g[7], g[8], dlim, dt)
-        eh = -prm[L.P_ERR_H] if act == LAND else _clamp(hsp - s[L.S_HF], prm[L.P_ERR_H])
-        d_t, s[L.S_I_H], sh = _pid(eh, -s[L.S_VV_EST], s[L.S_I_H], g[9], g[10], g[11], dlim, dt)
-        nsat = sr + sp + sw + sh
-        s[L.S_D_ROLL], s[L.S_D_PITCH], s[L.S_D_YAW], s[L.S_D_T] = d_roll, d_pitch, d_yaw, d_t
-        base = prm[L.P_PWM_TRIM] + d_t
-        for k in range(nmot):
-            u = base + mot[k, L.M_ROLL] * d_roll + mot[k, L.M_PITCH] * d_pitch \
-                + mot[k, L.M_YAW] * d_yaw
+        d_roll, i_roll, sr = _pid(_clamp(roll_sp - roll, ea), -X[L.S_P * W + i], X[L.S_I_ROLL * W + i],
+                                  X[g], X[g + W], X[g + 2 * W], dlim, dt)
+        d_pitch, i_pitch, sp = _pid(_clamp(pitch_sp - pitch, ea), -X[L.S_Q * W + i],
+                                    X[L.S_I_PITCH * W + i], X[g + 3 * W], X[g + 4 * W], X[g + 5 * W],
+                                    dlim, dt)
+        yerr = X[(L.B_SP + 3) * W + i] - yaw  # wrap_fast, unrolled once: |yerr| < 3 pi here
+        yerr = yerr - _TWO_PI if yerr > math.pi else yerr
+        yerr = yerr + _TWO_PI if yerr <= -math.pi else yerr
+        d_yaw, i_yaw, sw = _pid(_clamp(yerr, ea), -X[L.S_R * W + i], X[L.S_I_YAW * W + i],
+                                X[g + 6 * W], X[g + 7 * W], X[g + 8 * W], dlim, dt)
+        eh = -eh_lim if act == LAND else _clamp(X[(L.B_SP + 2) * W + i] - X[L.S_HF * W + i], eh_lim)
+        d_t, i_h, sh = _pid(eh, -X[L.S_VV_EST * W + i], X[L.S_I_H * W + i], X[g + 9 * W], X[g + 10 * W],
+                            X[g + 11 * W], dlim, dt)
+        if not fly:
+            i_n, i_e, roll_sp, pitch_sp = 0.0, 0.0, 0.0, 0.0
+            i_roll, i_pitch, i_yaw, i_h = 0.0, 0.0, 0.0, 0.0
+            d_roll, d_pitch, d_yaw, d_t = 0.0, 0.0, 0.0, 0.0
+            sr, sp, sw, sh = 0, 0, 0, 0
+        X[L.S_I_N * W + i], X[L.S_I_E * W + i] = i_n, i_e
+        X[L.S_ROLL_SP * W + i], X[L.S_PITCH_SP * W + i] = roll_sp, pitch_sp
+        X[L.S_I_ROLL * W + i], X[L.S_I_PITCH * W + i] = i_roll, i_pitch
+        X[L.S_I_YAW * W + i], X[L.S_I_H * W + i] = i_yaw, i_h
+        X[L.S_D_ROLL * W + i], X[L.S_D_PITCH * W + i] = d_roll, d_pitch
+        X[L.S_D_YAW * W + i], X[L.S_D_T * W + i] = d_yaw, d_t
+        X[L.S_NSAT * W + i] = float(sr + sp + sw + sh)
+        base = trim + d_t
+        for k in range(L.MAX_MOTORS):
+            m = (L.B_MOT + k * L.N_MCOLS) * W + i
+            u = base + X[m + L.M_ROLL * W] * d_roll + X[m + L.M_PITCH * W] * d_pitch \
+                + X[m + L.M_YAW * W] * d_yaw
             u = min(max(u, lo), hi)
-            s[L.S_PWM + k] = u
-            wcmd[k] = widle + w_per_pwm * (u - lo)
-    else:
-        for k in range(L.S_I_ROLL, L.S_PITCH_SP + 1):
-            s[k] = 0.0
-        for k in range(L.S_D_ROLL, L.S_D_T + 1):
-            s[k] = 0.0
-        for k in range(nmot):
-            wcmd[k] = widle if armed else 0.0
-            s[L.S_PWM + k] = lo if armed else 0.0
-    s[L.S_NSAT] = nsat
+            wc = widle + w_per_pwm * (u - lo)
+            if not fly:
+                u = lo if armed else 0.0
+                wc = widle if armed else 0.0
+            if k >= nmot:
+                u, wc = 0.0, 0.0
+            X[(L.S_PWM + k) * W + i] = u
+            X[(L.B_WCMD + k) * W + i] = wc
 
-    # ------------------------------------------------------------ wind (fan + turbulence)
-    ph = s[L.S_FAN_PHASE] + dt / prm[L.P_FAN_PERIOD]
-    s[L.S_FAN_PHASE] = ph - math.floor(ph)
-    # (cos, sin) of 2 pi phase rotated by the per-tick advance and renormalised (one Newton step),
-    # equal to cos/sin(2 pi phase) to rounding, without a sin() call per tick
-    fc, fs, rc, rs = s[L.S_FAN_COS], s[L.S_FAN_SIN], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S]
-    fc, fs = fc * rc - fs * rs, fs * rc + fc * rs
-    norm = 1.5 - 0.5 * (fc * fc + fs * fs)
-    s[L.S_FAN_COS], s[L.S_FAN_SIN] = fc * norm, fs * norm
-    az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * s[L.S_FAN_SIN]
-    dn, de_ = s[L.S_PN] - prm[L.P_FAN_N], s[L.S_PE] - prm[L.P_FAN_E]
-    dist_fan = math.sqrt(dn * dn + de_ * de_)
-    un, ue = (dn / dist_fan, de_ / dist_fan) if dist_fan > 0.0 else (1.0, 0.0)
-    bearing = math.atan2(de_, dn)
-    dev = wrap_fast(bearing - az) / prm[L.P_FAN_BEAM]
-    wmag = prm[L.P_FAN_SPEED] * math.exp(-0.5 * dev * dev)
-    s[L.S_TURB_N] = a_t * s[L.S_TURB_N] + b_t * _gauss(rng, i)
-    s[L.S_TURB_E] = a_t * s[L.S_TURB_E] + b_t * _gauss(rng, i)
-    s[L.S_TURB_D] = a_t * s[L.S_TURB_D] + b_t * _gauss(rng, i)
-    ts = prm[L.P_TURB_SIGMA] * wmag
-    wind_n = wmag * un + ts * s[L.S_TURB_N]
-    wind_e = wmag * ue + ts * s[L.S_TURB_E]
-    wind_d = ts * s[L.S_TURB_D]
 
-    # ------------------------------------------------------------ rigid body substeps
-    m, grav = prm[L.P_MASS], prm[L.P_G]
-    ixx, iyy, izz = prm[L.P_IXX], prm[L.P_IYY], prm[L.P_IZZ]
-    inv_m, inv_ixx, inv_iyy, inv_izz = 1.0 / m, 1.0 / ixx, 1.0 / iyy, 1.0 / izz
-    kt, kq = prm[L.P_KT], prm[L.P_KQ]
-    nsub = int(prm[L.P_NSUB])
-    h = dt / nsub
-    c_lin, c_quad, c_rot = prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD], prm[L.P_DRAG_ROT]
-    h_rest, td = prm[L.P_H_REST], prm[L.P_TETHER_DZ]
-    tl = s[L.S_TETHER_L]
-    pn, pe, pd = s[L.S_PN], s[L.S_PE], s[L.S_PD]
-    vn, ve, vd = s[L.S_VN], s[L.S_VE], s[L.S_VD]
-    qw, qx, qy, qz = s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ]
-    wx, wy, wz = s[L.S_WX], s[L.S_WY], s[L.S_WZ]
-    vd0 = vd
-    tension = 0.0
-    thrust = 0.0
-    landed = s[L.S_LANDED]
-    for _sub in range(nsub):
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r10 = 2.0 * (qx * qy + qw * qz)
+@_jit_inline
+def _substep(X: np.ndarray, nl: int, h: float, alpha: float, kt: float, kq: float, inv_m: float,
+             inv_ixx: float, inv_iyy: float, inv_izz: float, ixx: float, iyy: float, izz: float,
+             m: float, grav: float, c_lin: float, c_quad: float, c_rot: float, rotor_r: float,
+             rotor_dz: float, ge_cap: float, h_rest: float) -> None:
+    """Vector phase: one rigid-body substep of every lane (motor lag, ground effect, drag on
+    airspeed, semi-implicit Euler, quaternion, floor contact). Lanes that land get B_LEVEL = 1
+    and need `_level` (their attitude is levelled there: it takes libm calls)."""
+    for i in range(nl):
+        pn, pe, pd = X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i]
+        vn, ve, vd = X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i]
+        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        wx, wy, wz = X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i]
         r02 = 2.0 * (qx * qz + qw * qy)
         r12 = 2.0 * (qy * qz - qw * qx)
         r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        ge = ground_effect(prm[L.P_ROTOR_R], -pd + prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP])
+        # ground effect (see `ground_effect`), written out so the loop stays straight-line
+        z = -pd + rotor_dz
+        z2 = z * z
+        d = z2 - 0.0625 * rotor_r * rotor_r
+        ge = z2 / d
+        if z <= 0.0 or d <= 0.0 or ge >= ge_cap:
+            ge = ge_cap
         thrust, tx, ty, tz = 0.0, 0.0, 0.0, 0.0
-        for k in range(nmot):
-            w = s[L.S_OMEGA + k]
-            w += (wcmd[k] - w) * alpha
-            s[L.S_OMEGA + k] = w
+        for k in range(L.MAX_MOTORS):
+            mo = (L.B_MOT + k * L.N_MCOLS) * W + i
+            w = X[(L.S_OMEGA + k) * W + i]
+            w += (X[(L.B_WCMD + k) * W + i] - w) * alpha
+            X[(L.S_OMEGA + k) * W + i] = w
             w2 = w * w
             tk = kt * w2 * ge
             thrust += tk
-            tx -= mot[k, L.M_Y] * tk
-            ty += mot[k, L.M_X] * tk
-            tz -= mot[k, L.M_SPIN] * kq * w2
+            tx -= X[mo + L.M_Y * W] * tk
+            ty += X[mo + L.M_X * W] * tk
+            tz -= X[mo + L.M_SPIN * W] * kq * w2
         pn0, pe0 = pn, pe
-        rvn, rve, rvd = vn - wind_n, ve - wind_e, vd - wind_d
+        rvn = vn - X[L.B_WIND * W + i]
+        rve = ve - X[(L.B_WIND + 1) * W + i]
+        rvd = vd - X[(L.B_WIND + 2) * W + i]
         c = c_lin + c_quad * math.sqrt(rvn * rvn + rve * rve + rvd * rvd)
         vn += h * (-thrust * r02 - c * rvn) * inv_m
         ve += h * (-thrust * r12 - c * rve) * inv_m
@@ -341,19 +383,47 @@ def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.nd
         # n2 - 1 = O((h |w|)^2) after one step, so |q| stays 1 to ~1e-12 at any flyable rate
         inv = 1.5 - 0.5 * (nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
         qw, qx, qy, qz = nqw * inv, nqx * inv, nqy * inv, nqz * inv
-        # floor contact
+        # floor contact: a landed vehicle rests (no sliding, no motion); `_level` levels it
         landed = 0.0
         if pd > -h_rest:
             pd = -h_rest
-            if vd > 0.0:
-                vd = 0.0
+            vd = 0.0 if vd > 0.0 else vd
             if thrust * (1.0 - 2.0 * (qx * qx + qy * qy)) < m * grav:
                 landed = 1.0
-                pn, pe = pn0, pe0  # static friction: no sliding
-                vn, ve, vd, wx, wy, wz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-                yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
-                qw, qx, qy, qz = math.cos(0.5 * yaw_c), 0.0, 0.0, math.sin(0.5 * yaw_c)
-        # tether (unilateral, inextensible)
+        if landed == 1.0:
+            pn, pe = pn0, pe0
+            vn, ve, vd, wx, wy, wz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i] = pn, pe, pd
+        X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i] = vn, ve, vd
+        X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i] = qw, qx, qy, qz
+        X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i] = wx, wy, wz
+        X[L.S_LANDED * W + i] = landed
+        X[L.S_THRUST * W + i] = thrust
+
+
+@_jit_inline
+def _level(X: np.ndarray, nl: int) -> None:
+    """Scalar phase: lanes that landed in this substep keep their yaw and lose roll and pitch."""
+    for i in range(nl):
+        if X[L.S_LANDED * W + i] == 1.0:
+            qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+            yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+            X[L.S_QW * W + i], X[L.S_QX * W + i] = math.cos(0.5 * yaw_c), 0.0
+            X[L.S_QY * W + i], X[L.S_QZ * W + i] = 0.0, math.sin(0.5 * yaw_c)
+
+
+@_jit_inline
+def _tether(X: np.ndarray, nl: int, td: float, h: float, m: float, ixx: float, iyy: float,
+            izz: float) -> None:
+    """Vector phase: the inextensible tether of every lane (module docstring); adds the impulse
+    rate to B_TENSION."""
+    for i in range(nl):
+        pn, pe, pd = X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i]
+        vn, ve, vd = X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i]
+        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        wx, wy, wz = X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i]
+        tl = X[L.S_TETHER_L * W + i]
+        tension = X[L.B_TENSION * W + i]
         r02 = 2.0 * (qx * qz + qw * qy)
         r12 = 2.0 * (qy * qz - qw * qx)
         r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
@@ -396,126 +466,225 @@ def _tick_impl(s: np.ndarray, rng: np.ndarray, i: int, g: np.ndarray, prm: np.nd
                 wy -= jimp * cby / iyy
                 wz -= jimp * cbz / izz
                 tension += jimp / h
-    s[L.S_PN], s[L.S_PE], s[L.S_PD] = pn, pe, pd
-    s[L.S_VN], s[L.S_VE], s[L.S_VD] = vn, ve, vd
-    s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ] = qw, qx, qy, qz
-    s[L.S_WX], s[L.S_WY], s[L.S_WZ] = wx, wy, wz
-    s[L.S_TENSION] = tension / nsub
-    s[L.S_LANDED] = landed
-    s[L.S_THRUST] = thrust
-    s[L.S_ACC_UP] = (vd0 - vd) / dt
-    # current ~ thrust^1.5 per motor, calibrated at hover, + idle current per armed motor
-    # (T/T_hover)^1.5 = (kt w^2 / T_hover)^1.5 = (kt / T_hover)^1.5 w^3 for w >= 0
-    cur = 0.0
-    for k in range(nmot):
-        w = s[L.S_OMEGA + k]
-        cur += w * w * w
-    tr = kt / prm[L.P_T_HOVER]
-    cur *= tr * math.sqrt(tr) * prm[L.P_I_HOVER] / nmot
-    if armed:
-        cur += nmot * prm[L.P_I_IDLE]
-    s[L.S_CURRENT] = cur
-    s[L.S_WIND_N], s[L.S_WIND_E] = wind_n, wind_e
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    an, ae, ad = pn + td * r02, pe + td * r12, pd + td * r22
-    s[L.S_TDIST] = math.sqrt(an * an + ae * ae + ad * ad)
+        X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i] = pn, pe, pd
+        X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i] = vn, ve, vd
+        X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i] = wx, wy, wz
+        X[L.B_TENSION * W + i] = tension
 
-    # ------------------------------------------------------------ sensing and estimation
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    roll_t = math.atan2(r21, r22)
-    pitch_t = -math.asin(min(max(r20, -1.0), 1.0))
-    yaw_t = math.atan2(r10, r00)
-    sig = prm[L.P_IMU_SIGMA]
-    mr = roll_t + sig * _gauss(rng, i)
-    mp = pitch_t + sig * _gauss(rng, i)
-    my = wrap_fast(yaw_t + sig * _gauss(rng, i))
-    s[L.S_P] = (mr - s[L.S_PREV_ROLL]) / dt
-    s[L.S_Q] = (mp - s[L.S_PREV_PITCH]) / dt
-    s[L.S_R] = wrap_fast(my - s[L.S_PREV_YAW]) / dt
-    s[L.S_PREV_ROLL], s[L.S_PREV_PITCH], s[L.S_PREV_YAW] = mr, mp, my
-    s[L.S_ROLL], s[L.S_PITCH], s[L.S_YAW] = mr, mp, my
-    # height: complementary filter of vertical acceleration and the 20 Hz rangefinder
-    a_up = s[L.S_ACC_UP] + prm[L.P_ACC_SIGMA] * _gauss(rng, i)
-    hf = s[L.S_HF] + s[L.S_VF] * dt + 0.5 * a_up * dt * dt
-    vf = s[L.S_VF] + a_up * dt
-    acc = s[L.S_RF_ACC] + prm[L.P_RF_RATE] * dt
-    if acc >= 1.0:
-        acc -= 1.0
-        rf = -pd / max(math.cos(roll_t) * math.cos(pitch_t), 0.1)
-        rf += prm[L.P_RF_SIGMA] * _gauss(rng, i)
-        if prm[L.P_SPIKE_PROB] > 0.0 and _rand(rng, i) < prm[L.P_SPIKE_PROB]:
-            rf += prm[L.P_SPIKE_MAG]
-        innov = rf * math.cos(mr) * math.cos(mp) - hf
-        if abs(innov) > prm[L.P_SPIKE_REJECT]:
-            ev |= L.EV_INVALID_SENSOR
-        else:
-            hf += prm[L.P_CF_K1] * innov
-            vf += prm[L.P_CF_K2] * innov
-    s[L.S_RF_ACC], s[L.S_HF], s[L.S_VF] = acc, hf, vf
-    # faults: camera dropout (LED obscured) and link drops
-    if _fault_starts(s, rng, i, L.S_DROP_T, L.S_TRACKING, prm[L.P_DROP_RATE], prm[L.P_DROP_DUR], dt):
-        ev |= L.EV_TRACKING_LOST
-    if _fault_starts(s, rng, i, L.S_LINK_T, L.S_LINK, prm[L.P_LINK_RATE], prm[L.P_LINK_DUR], dt):
-        ev |= L.EV_LINK_LOST
-    # camera: truth delayed through a ring buffer, 60 Hz frames, noise
-    idx = int(s[L.S_RING_IDX])
-    s[L.S_RING_N + idx] = pn
-    s[L.S_RING_E + idx] = pe
-    s[L.S_RING_IDX] = (idx + 1) % L.RING
-    cacc = s[L.S_CAM_ACC] + prm[L.P_CAM_RATE] * dt
-    if cacc >= 1.0:
-        cacc -= 1.0
-        if s[L.S_TRACKING] == 1.0:
-            j = (idx - int(prm[L.P_CAM_LAT]) + L.RING) % L.RING
-            s[L.S_N_EST] = s[L.S_RING_N + j] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
-            s[L.S_E_EST] = s[L.S_RING_E + j] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
-        # velocities: least-squares slope of the last 5 samples at the camera rate
-        slope_n, slope_e, slope_h = 0.0, 0.0, 0.0
-        for k in range(4):
-            s[L.S_HIST_N + k] = s[L.S_HIST_N + k + 1]
-            s[L.S_HIST_E + k] = s[L.S_HIST_E + k + 1]
-            s[L.S_HIST_H + k] = s[L.S_HIST_H + k + 1]
-        s[L.S_HIST_N + 4], s[L.S_HIST_E + 4], s[L.S_HIST_H + 4] = s[L.S_N_EST], s[L.S_E_EST], hf
-        for k in range(5):
-            wk = k - 2.0
-            slope_n += wk * s[L.S_HIST_N + k]
-            slope_e += wk * s[L.S_HIST_E + k]
-            slope_h += wk * s[L.S_HIST_H + k]
-        scale = prm[L.P_CAM_RATE] / 10.0
-        s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST] = slope_n * scale, slope_e * scale, slope_h * scale
-    s[L.S_CAM_ACC] = cacc
 
-    # ------------------------------------------------------------ fitness (Appendix A)
-    if scoring and act != RESET:
+@_jit_inline
+def _after_physics(X: np.ndarray, nl: int, dt: float, nsub: int, kt: float, t_hover: float, i_hover: float,
+                   i_idle: float, nmot: int, td: float) -> None:
+    """Vector phase: tension, acceleration, current draw, wind and tether distance rows."""
+    tr = kt / t_hover
+    k_cur = tr * math.sqrt(tr) * i_hover / nmot
+    for i in range(nl):
+        X[L.S_TENSION * W + i] = X[L.B_TENSION * W + i] / nsub
+        X[L.S_ACC_UP * W + i] = (X[L.B_VD0 * W + i] - X[L.S_VD * W + i]) / dt
+        # current ~ thrust^1.5 per motor, calibrated at hover, + idle current per armed motor
+        # (T/T_hover)^1.5 = (kt w^2 / T_hover)^1.5 = (kt / T_hover)^1.5 w^3 for w >= 0
+        cur = 0.0
+        for k in range(L.MAX_MOTORS):
+            w = X[(L.S_OMEGA + k) * W + i]
+            cur += w * w * w
+        cur *= k_cur
+        if X[L.S_ARMED * W + i] == 1.0:
+            cur += nmot * i_idle
+        X[L.S_CURRENT * W + i] = cur
+        X[L.S_WIND_N * W + i], X[L.S_WIND_E * W + i] = X[L.B_WIND * W + i], X[(L.B_WIND + 1) * W + i]
+        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        r02 = 2.0 * (qx * qz + qw * qy)
+        r12 = 2.0 * (qy * qz - qw * qx)
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        an = X[L.S_PN * W + i] + td * r02
+        ae = X[L.S_PE * W + i] + td * r12
+        ad = X[L.S_PD * W + i] + td * r22
+        X[L.S_TDIST * W + i] = math.sqrt(an * an + ae * ae + ad * ad)
+
+
+@_jit_inline
+def _sense(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
+    """Scalar phase: IMU attitude and rates, complementary height filter with the 20 Hz
+    rangefinder, faults (camera dropout, link drop), the delayed 60 Hz camera and the regression
+    velocities, for every lane."""
+    dt = prm[L.P_DT]
+    for i in range(nl):
+        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r10 = 2.0 * (qx * qy + qw * qz)
+        r20 = 2.0 * (qx * qz - qw * qy)
+        r21 = 2.0 * (qy * qz + qw * qx)
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        roll_t = math.atan2(r21, r22)
+        pitch_t = -math.asin(min(max(r20, -1.0), 1.0))
+        yaw_t = math.atan2(r10, r00)
+        sig = prm[L.P_IMU_SIGMA]
+        mr = roll_t + sig * _gauss(rng, i)
+        mp = pitch_t + sig * _gauss(rng, i)
+        my = wrap_fast(yaw_t + sig * _gauss(rng, i))
+        X[L.S_P * W + i] = (mr - X[L.S_PREV_ROLL * W + i]) / dt
+        X[L.S_Q * W + i] = (mp - X[L.S_PREV_PITCH * W + i]) / dt
+        X[L.S_R * W + i] = wrap_fast(my - X[L.S_PREV_YAW * W + i]) / dt
+        X[L.S_PREV_ROLL * W + i], X[L.S_PREV_PITCH * W + i], X[L.S_PREV_YAW * W + i] = mr, mp, my
+        X[L.S_ROLL * W + i], X[L.S_PITCH * W + i], X[L.S_YAW * W + i] = mr, mp, my
+        # height: complementary filter of vertical acceleration and the 20 Hz rangefinder
+        a_up = X[L.S_ACC_UP * W + i] + prm[L.P_ACC_SIGMA] * _gauss(rng, i)
+        hf = X[L.S_HF * W + i] + X[L.S_VF * W + i] * dt + 0.5 * a_up * dt * dt
+        vf = X[L.S_VF * W + i] + a_up * dt
+        acc = X[L.S_RF_ACC * W + i] + prm[L.P_RF_RATE] * dt
+        if acc >= 1.0:
+            acc -= 1.0
+            rf = -X[L.S_PD * W + i] / max(math.cos(roll_t) * math.cos(pitch_t), 0.1)
+            rf += prm[L.P_RF_SIGMA] * _gauss(rng, i)
+            if prm[L.P_SPIKE_PROB] > 0.0 and _rand(rng, i) < prm[L.P_SPIKE_PROB]:
+                rf += prm[L.P_SPIKE_MAG]
+            innov = rf * math.cos(mr) * math.cos(mp) - hf
+            if abs(innov) > prm[L.P_SPIKE_REJECT]:
+                ev[i] |= L.EV_INVALID_SENSOR
+            else:
+                hf += prm[L.P_CF_K1] * innov
+                vf += prm[L.P_CF_K2] * innov
+        X[L.S_RF_ACC * W + i], X[L.S_HF * W + i], X[L.S_VF * W + i] = acc, hf, vf
+        # faults: camera dropout (LED obscured) and link drops
+        if _fault_starts(X, rng, i, L.S_DROP_T, L.S_TRACKING, prm[L.P_DROP_RATE], prm[L.P_DROP_DUR], dt):
+            ev[i] |= L.EV_TRACKING_LOST
+        if _fault_starts(X, rng, i, L.S_LINK_T, L.S_LINK, prm[L.P_LINK_RATE], prm[L.P_LINK_DUR], dt):
+            ev[i] |= L.EV_LINK_LOST
+        # camera: truth delayed through a ring buffer, 60 Hz frames, noise
+        idx = int(X[L.S_RING_IDX * W + i])
+        X[(L.S_RING_N + idx) * W + i] = X[L.S_PN * W + i]
+        X[(L.S_RING_E + idx) * W + i] = X[L.S_PE * W + i]
+        X[L.S_RING_IDX * W + i] = (idx + 1) % L.RING
+        cacc = X[L.S_CAM_ACC * W + i] + prm[L.P_CAM_RATE] * dt
+        if cacc >= 1.0:
+            cacc -= 1.0
+            if X[L.S_TRACKING * W + i] == 1.0:
+                j = (idx - int(prm[L.P_CAM_LAT]) + L.RING) % L.RING
+                X[L.S_N_EST * W + i] = X[(L.S_RING_N + j) * W + i] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
+                X[L.S_E_EST * W + i] = X[(L.S_RING_E + j) * W + i] + prm[L.P_CAM_SIGMA] * _gauss(rng, i)
+            # velocities: least-squares slope of the last 5 samples at the camera rate
+            slope_n, slope_e, slope_h = 0.0, 0.0, 0.0
+            for k in range(4):
+                X[(L.S_HIST_N + k) * W + i] = X[(L.S_HIST_N + k + 1) * W + i]
+                X[(L.S_HIST_E + k) * W + i] = X[(L.S_HIST_E + k + 1) * W + i]
+                X[(L.S_HIST_H + k) * W + i] = X[(L.S_HIST_H + k + 1) * W + i]
+            X[(L.S_HIST_N + 4) * W + i] = X[L.S_N_EST * W + i]
+            X[(L.S_HIST_E + 4) * W + i] = X[L.S_E_EST * W + i]
+            X[(L.S_HIST_H + 4) * W + i] = hf
+            for k in range(5):
+                wk = k - 2.0
+                slope_n += wk * X[(L.S_HIST_N + k) * W + i]
+                slope_e += wk * X[(L.S_HIST_E + k) * W + i]
+                slope_h += wk * X[(L.S_HIST_H + k) * W + i]
+            scale = prm[L.P_CAM_RATE] / 10.0
+            X[L.S_VN_EST * W + i] = slope_n * scale
+            X[L.S_VE_EST * W + i] = slope_e * scale
+            X[L.S_VV_EST * W + i] = slope_h * scale
+        X[L.S_CAM_ACC * W + i] = cacc
+
+
+@_jit_inline
+def _fitness(X: np.ndarray, nl: int, table: np.ndarray) -> None:
+    """Vector phase: Appendix-A terms of the lanes that are scoring (not on a RESET tick), added
+    to their totals; the tick counter of every lane."""
+    for i in range(nl):
         terms = components(
-            nsp - s[L.S_N_EST], esp - s[L.S_E_EST], hsp - hf, ysp - my,
-            s[L.S_ROLL_SP] - mr, s[L.S_PITCH_SP] - mp,
-            s[L.S_VN_EST], s[L.S_VE_EST], s[L.S_VV_EST], s[L.S_P], s[L.S_Q], float(nsat), lim)
+            X[L.B_SP * W + i] - X[L.S_N_EST * W + i], X[(L.B_SP + 1) * W + i] - X[L.S_E_EST * W + i],
+            X[(L.B_SP + 2) * W + i] - X[L.S_HF * W + i], X[(L.B_SP + 3) * W + i] - X[L.S_YAW * W + i],
+            X[L.S_ROLL_SP * W + i] - X[L.S_ROLL * W + i], X[L.S_PITCH_SP * W + i] - X[L.S_PITCH * W + i],
+            X[L.S_VN_EST * W + i], X[L.S_VE_EST * W + i], X[L.S_VV_EST * W + i], X[L.S_P * W + i],
+            X[L.S_Q * W + i], X[L.S_NSAT * W + i], table)
+        on = X[L.B_SCORING * W + i] == 1.0 and X[L.B_ACT * W + i] != RESET
         f = 0.0
         for k in range(8):
-            s[L.S_FC + k] += terms[k]
             f += terms[k]
-        s[L.S_FITNESS] += f
-    s[L.S_TICKS] += 1.0
-    return ev
+            fc = X[(L.S_FC + k) * W + i] + terms[k]
+            X[(L.S_FC + k) * W + i] = fc if on else X[(L.S_FC + k) * W + i]
+        fit = X[L.S_FITNESS * W + i] + f
+        X[L.S_FITNESS * W + i] = fit if on else X[L.S_FITNESS * W + i]
+        X[L.S_TICKS * W + i] += 1.0
 
 
-#: one control tick of one vehicle (module docstring). Two dispatchers of one function: the
-#: compiled pipeline has LLVM inline its body (`forceinline`: an array is passed as seven words,
-#: so a call with eight of them cost ~4 % of the pipeline's throughput), while `step_batch` runs
-#: faster calling it. numba's own IR inlining (`inline="always"`) is as fast but doubled the
-#: one-time compilation (~20 s instead of ~10 s)
-_tick = _jit(_tick_impl)
-tick_inline = hot(fastmath=False, error_model="numpy", forceinline=True)(_tick_impl)
+@_jit_inline
+def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, table: np.ndarray,
+               alpha: float, a_t: float, b_t: float) -> None:
+    """One control tick (1/250 s) of the W lanes of block `X` (rng: (W,) uint64 streams; ev: (W,)
+    int64 receives each lane's event bits of this tick): PID from the previous tick's estimates ->
+    mixer -> PWM clamp -> `substeps` rigid-body steps -> sensors and estimators -> fitness."""
+    # lanes: W, read from the array so that LLVM does not unroll the lane loops fully (which would
+    # leave them to the SLP vectoriser, off in numba) but vectorises them as loops
+    nl = len(X) // L.N_BLOCK
+    dt = prm[L.P_DT]
+    nmot = int(prm[L.P_NMOT])
+    _wind_and_flags(X, nl, rng, ev, prm, a_t, b_t)
+    _controller(X, nl, dt, prm[L.P_PWM_MIN], prm[L.P_PWM_MAX], prm[L.P_WIDLE], prm[L.P_WMAX],
+                prm[L.P_DELTA_LIM], prm[L.P_ERR_ATT], prm[L.P_ERR_POS], prm[L.P_ERR_H],
+                prm[L.P_TILT_SP], prm[L.P_PWM_TRIM], nmot)
+    m, ixx, iyy, izz = prm[L.P_MASS], prm[L.P_IXX], prm[L.P_IYY], prm[L.P_IZZ]
+    nsub = int(prm[L.P_NSUB])
+    h = dt / nsub
+    for i in range(nl):
+        X[L.B_VD0 * W + i] = X[L.S_VD * W + i]
+        X[L.B_TENSION * W + i] = 0.0
+    for _sub in range(nsub):
+        _substep(X, nl, h, alpha, prm[L.P_KT], prm[L.P_KQ], 1.0 / m, 1.0 / ixx, 1.0 / iyy, 1.0 / izz,
+                 ixx, iyy, izz, m, prm[L.P_G], prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD],
+                 prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
+                 prm[L.P_H_REST])
+        _level(X, nl)
+        _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
+    _after_physics(X, nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER], prm[L.P_I_IDLE],
+                   nmot, prm[L.P_TETHER_DZ])
+    _sense(X, nl, rng, ev, prm)
+    _fitness(X, nl, table)
 
 
-#: the state row of each rig signal, in `esm.signals.RIG_SIGNALS` order (see `_write_signals`)
+@_jit
+def motor_lag(params: np.ndarray) -> tuple[float, float, float]:
+    """(alpha, a_t, b_t): the per-substep motor lag factor and the turbulence recurrence."""
+    dt = params[L.P_DT]
+    alpha = 1.0 - math.exp(-dt / params[L.P_NSUB] / params[L.P_TAU_MOT])
+    a_t = math.exp(-dt / params[L.P_TURB_TAU])
+    return alpha, a_t, math.sqrt(1.0 - a_t * a_t)
+
+
+@_jit
+def load_lane(X: np.ndarray, rngb: np.ndarray, i: int, state: np.ndarray, rng: np.ndarray, v: int,
+              gains: np.ndarray, motors: np.ndarray, activity: int, setpoint: np.ndarray,
+              scoring: bool) -> None:
+    """Fill lane i of block X with vehicle v: state column, RNG, gains, motor table, commands."""
+    for k in range(L.N_STATE):
+        X[k * W + i] = state[k, v]
+    rngb[i] = rng[v]
+    for k in range(18):
+        X[(L.B_GAIN + k) * W + i] = gains[v, k]
+    for k in range(L.MAX_MOTORS):
+        for c in range(L.N_MCOLS):
+            X[(L.B_MOT + k * L.N_MCOLS + c) * W + i] = motors[k, c]
+    X[L.B_ACT * W + i] = activity
+    for r in range(4):
+        X[(L.B_SP + r) * W + i] = setpoint[r, v]
+    X[L.B_SCORING * W + i] = 1.0 if scoring else 0.0
+
+
+@_jit
+def store_lane(X: np.ndarray, rngb: np.ndarray, i: int, state: np.ndarray, rng: np.ndarray,
+               v: int) -> None:
+    """Write lane i of block X back to vehicle v's state column and RNG."""
+    for k in range(L.N_STATE):
+        state[k, v] = X[k * W + i]
+    rng[v] = rngb[i]
+
+
+@_jit
+def copy_lane(X: np.ndarray, rngb: np.ndarray, i: int, Y: np.ndarray, rngy: np.ndarray, j: int) -> None:
+    """Lane j of block Y := lane i of block X (every row, RNG included)."""
+    for k in range(L.N_BLOCK):
+        Y[k * W + j] = X[k * W + i]
+    rngy[j] = rngb[i]
+
+
+#: the state row of each rig signal, in `esm.signals.RIG_SIGNALS` order (see `write_signals`)
 _SIGNAL_STATE = np.array([
     L.S_N_EST, L.S_E_EST, L.S_HF, L.S_ROLL, L.S_PITCH, L.S_YAW,
     L.S_VN_EST, L.S_VE_EST, L.S_VV_EST, L.S_P, L.S_Q, L.S_R,
@@ -525,54 +694,46 @@ _SIGNAL_STATE = np.array([
 
 
 @_jit_inline
-def _write_signals(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray) -> None:
-    """The rig rows of `signals` (column i) from vehicle state `s`."""
+def write_signals(X: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray, v: int) -> None:
+    """The rig rows of `signals` (column v) from lane i of block X."""
     for k in range(22):  # a loop over a tuple of values would compile to a jump table per element
-        signals[rows[k], i] = s[_SIGNAL_STATE[k]]
+        signals[rows[k], v] = X[_SIGNAL_STATE[k] * W + i]
 
 
 @_jit
-def _write_truth(s: np.ndarray, i: int, truth: np.ndarray) -> None:
-    """Ground truth (column i) for logging: position, velocity, attitude, rates, tension, wind,
-    thrust; this tick's PID outputs, saturated-output count and motor commands (layout T_*)."""
-    qw, qx, qy, qz = s[L.S_QW], s[L.S_QX], s[L.S_QY], s[L.S_QZ]
+def write_truth(X: np.ndarray, i: int, truth: np.ndarray, v: int) -> None:
+    """Ground truth (column v) of lane i for logging: position, velocity, attitude, rates,
+    tension, wind, thrust; this tick's PID outputs, saturated-output count and motor commands
+    (layout T_*)."""
+    qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
     r10 = 2.0 * (qx * qy + qw * qz)
     r20 = 2.0 * (qx * qz - qw * qy)
     r21 = 2.0 * (qy * qz + qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    truth[L.T_N, i] = s[L.S_PN]
-    truth[L.T_E, i] = s[L.S_PE]
-    truth[L.T_H, i] = -s[L.S_PD]
-    truth[L.T_VN, i] = s[L.S_VN]
-    truth[L.T_VE, i] = s[L.S_VE]
-    truth[L.T_VV, i] = -s[L.S_VD]
-    truth[L.T_ROLL, i] = math.atan2(r21, r22)
-    truth[L.T_PITCH, i] = -math.asin(min(max(r20, -1.0), 1.0))
-    truth[L.T_YAW, i] = math.atan2(r10, r00)
-    truth[L.T_P, i] = s[L.S_WX]
-    truth[L.T_Q, i] = s[L.S_WY]
-    truth[L.T_R, i] = s[L.S_WZ]
-    truth[L.T_TENSION, i] = s[L.S_TENSION]
-    truth[L.T_WIND_N, i] = s[L.S_WIND_N]
-    truth[L.T_WIND_E, i] = s[L.S_WIND_E]
-    truth[L.T_THRUST, i] = s[L.S_THRUST]
-    truth[L.T_D_ROLL, i] = s[L.S_D_ROLL]
-    truth[L.T_D_PITCH, i] = s[L.S_D_PITCH]
-    truth[L.T_D_YAW, i] = s[L.S_D_YAW]
-    truth[L.T_D_T, i] = s[L.S_D_T]
-    truth[L.T_NSAT, i] = s[L.S_NSAT]
+    truth[L.T_N, v] = X[L.S_PN * W + i]
+    truth[L.T_E, v] = X[L.S_PE * W + i]
+    truth[L.T_H, v] = -X[L.S_PD * W + i]
+    truth[L.T_VN, v] = X[L.S_VN * W + i]
+    truth[L.T_VE, v] = X[L.S_VE * W + i]
+    truth[L.T_VV, v] = -X[L.S_VD * W + i]
+    truth[L.T_ROLL, v] = math.atan2(r21, r22)
+    truth[L.T_PITCH, v] = -math.asin(min(max(r20, -1.0), 1.0))
+    truth[L.T_YAW, v] = math.atan2(r10, r00)
+    truth[L.T_P, v] = X[L.S_WX * W + i]
+    truth[L.T_Q, v] = X[L.S_WY * W + i]
+    truth[L.T_R, v] = X[L.S_WZ * W + i]
+    truth[L.T_TENSION, v] = X[L.S_TENSION * W + i]
+    truth[L.T_WIND_N, v] = X[L.S_WIND_N * W + i]
+    truth[L.T_WIND_E, v] = X[L.S_WIND_E * W + i]
+    truth[L.T_THRUST, v] = X[L.S_THRUST * W + i]
+    truth[L.T_D_ROLL, v] = X[L.S_D_ROLL * W + i]
+    truth[L.T_D_PITCH, v] = X[L.S_D_PITCH * W + i]
+    truth[L.T_D_YAW, v] = X[L.S_D_YAW * W + i]
+    truth[L.T_D_T, v] = X[L.S_D_T * W + i]
+    truth[L.T_NSAT, v] = X[L.S_NSAT * W + i]
     for m in range(L.MAX_MOTORS):
-        truth[L.T_PWM + m, i] = s[L.S_PWM + m]
-
-
-
-
-@_jit
-def _write_outputs(s: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray,
-                   truth: np.ndarray) -> None:
-    _write_signals(s, i, rows, signals)
-    _write_truth(s, i, truth)
+        truth[L.T_PWM + m, v] = X[(L.S_PWM + m) * W + i]
 
 
 @_jit_nrt
@@ -583,40 +744,38 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
                events: np.ndarray) -> None:
     """Advance every running vehicle `n_ticks` control ticks with constant commands; write the
     last tick's rig signals and truth, OR event bits into `events` (layouts: module docstring)."""
-    n = state.shape[1]
-    buf = np.empty(L.N_STATE)
-    wcmd = np.zeros(L.MAX_MOTORS)
-    dt = params[L.P_DT]
-    alpha = 1.0 - math.exp(-dt / params[L.P_NSUB] / params[L.P_TAU_MOT])
-    a_t = math.exp(-dt / params[L.P_TURB_TAU])
-    b_t = math.sqrt(1.0 - a_t * a_t)
-    for i in range(n):
-        if not running[i]:
-            continue
-        for k in range(L.N_STATE):
-            buf[k] = state[k, i]
-        act = activity[i]
-        nsp, esp, hsp, ysp = setpoint[0, i], setpoint[1, i], setpoint[2, i], setpoint[3, i]
-        sc = scoring[i]
-        g = gains[i]
-        ev = 0
+    live = np.flatnonzero(running)
+    X = np.empty(L.N_BLOCK * W)
+    rngb = np.empty(W, np.uint64)
+    ev = np.zeros(W, np.int64)
+    alpha, a_t, b_t = motor_lag(params)
+    for b0 in range(0, len(live), W):
+        m = min(W, len(live) - b0)
+        for i in range(W):  # unused lanes fly a copy of the block's first vehicle
+            v = live[b0 + i] if i < m else live[b0]
+            load_lane(X, rngb, i, state, rng, v, gains, motors, activity[v], setpoint, scoring[v])
+        acc = np.zeros(W, np.int64)
         for _t in range(n_ticks):
-            ev |= _tick(buf, rng, i, g, params, motors, fit_table, act, nsp, esp, hsp, ysp, sc, wcmd,
-                        alpha, a_t, b_t)
-        for k in range(L.N_STATE):
-            state[k, i] = buf[k]
-        events[i] |= ev
-        _write_outputs(buf, i, rows, signals, truth)
+            tick_block(X, rngb, ev, params, fit_table, alpha, a_t, b_t)
+            for i in range(W):
+                acc[i] |= ev[i]
+        for i in range(m):
+            v = live[b0 + i]
+            store_lane(X, rngb, i, state, rng, v)
+            events[v] |= acc[i]
+            write_signals(X, i, rows, signals, v)
+            write_truth(X, i, truth, v)
 
 
 @_jit_nrt
 def reset_batch(state: np.ndarray, rng: np.ndarray, params: np.ndarray,
                 vehicles: np.ndarray) -> None:
-    """`reset_vehicle` for each index in `vehicles`."""
-    buf = np.empty(L.N_STATE)
+    """`reset_lane` for each vehicle index in `vehicles`."""
+    X = np.zeros(L.N_BLOCK * W)
+    rngb = np.empty(W, np.uint64)
     for v in vehicles:
         for k in range(L.N_STATE):
-            buf[k] = state[k, v]
-        reset_vehicle(buf, rng, v, params)
-        for k in range(L.N_STATE):
-            state[k, v] = buf[k]
+            X[k * W] = state[k, v]
+        rngb[0] = rng[v]
+        reset_lane(X, rngb, 0, params)
+        store_lane(X, rngb, 0, state, rng, v)

@@ -12,7 +12,7 @@ jitted function's own source file (not on what it calls or reads), so `kernel.py
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 13
+LAYOUT_VERSION = 14
 
 MAX_MOTORS = 8
 
@@ -69,6 +69,24 @@ S_RING_E = S_RING_N + RING
 # the order of esm.fitness.appendix_a.COMPONENT_NAMES
 S_FC = S_RING_E + RING
 N_STATE = S_FC + 8
+
+# ---- lane blocks (`esm.rigs.sim.kernel`): LANES vehicles side by side, X[row * LANES + lane];
+# rows 0..N_STATE-1 are the state rows above, then each lane's inputs and the tick's scratch
+LANES = 4
+B_GAIN = N_STATE  # 18 gains (esm.control.gains order)
+B_SP = B_GAIN + 18  # setpoint n, e, h [m], yaw [rad]
+B_ACT = B_SP + 4  # activity (esm.rigs.base.Activity)
+B_SCORING = B_ACT + 1  # 1.0 while scoring
+B_MOT = B_SCORING + 1  # motor table, (MAX_MOTORS, N_MCOLS) row-major, the same in every lane
+B_WCMD = B_MOT + MAX_MOTORS * N_MCOLS  # commanded motor speeds [rad/s] (scratch)
+B_FLYING = B_WCMD + MAX_MOTORS  # scratch: 1.0 while the loops run
+B_CY = B_FLYING + 1  # scratch: cos and sin of the measured yaw
+B_SY = B_CY + 1
+B_WIND = B_SY + 1  # scratch: wind n, e, d [m/s]
+B_VD0 = B_WIND + 3  # scratch: vd at the start of the tick
+B_LEVEL = B_VD0 + 1  # scratch: 1.0 where a substep landed the vehicle (attitude to level)
+B_TENSION = B_LEVEL + 1  # scratch: summed tether impulse / substep
+N_BLOCK = B_TENSION + 1
 
 # ---- truth rows (for logging): NED->NEU converted, like the signals; then this tick's PID
 # outputs (copies of S_D_*), PID outputs at their limit (S_NSAT, f_l) and the 8 motor commands
