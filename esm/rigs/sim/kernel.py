@@ -78,7 +78,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 14  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 15  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -684,8 +684,13 @@ def copy_lane(X: np.ndarray, rngb: np.ndarray, i: int, Y: np.ndarray, rngy: np.n
     rngy[j] = rngb[i]
 
 
-#: the state row of each rig signal, in `esm.signals.RIG_SIGNALS` order (see `write_signals`)
-_SIGNAL_STATE = np.array([
+#: the rig signals the kernel writes (`esm.signals`), and the state row of each (`write_signals`)
+SIGNAL_NAMES: tuple[str, ...] = (
+    "n", "e", "h", "roll", "pitch", "yaw", "vn", "ve", "vv", "p", "q", "r", "current",
+    "tether_distance", "tether_tension", "tracking", "link", "landed", "armed", "roll_sp",
+    "pitch_sp", "fitness",
+)
+SIGNAL_STATE = np.array([
     L.S_N_EST, L.S_E_EST, L.S_HF, L.S_ROLL, L.S_PITCH, L.S_YAW,
     L.S_VN_EST, L.S_VE_EST, L.S_VV_EST, L.S_P, L.S_Q, L.S_R,
     L.S_CURRENT, L.S_TDIST, L.S_TENSION, L.S_TRACKING, L.S_LINK,
@@ -697,7 +702,7 @@ _SIGNAL_STATE = np.array([
 def write_signals(X: np.ndarray, i: int, rows: np.ndarray, signals: np.ndarray, v: int) -> None:
     """The rig rows of `signals` (column v) from lane i of block X."""
     for k in range(22):  # a loop over a tuple of values would compile to a jump table per element
-        signals[rows[k], v] = X[_SIGNAL_STATE[k] * W + i]
+        signals[rows[k], v] = X[SIGNAL_STATE[k] * W + i]
 
 
 @_jit

@@ -12,7 +12,9 @@ jitted function's own source file (not on what it calls or reads), so `kernel.py
 
 from __future__ import annotations
 
-LAYOUT_VERSION = 14
+from esm.signals import N_SIGNALS
+
+LAYOUT_VERSION = 15
 
 MAX_MOTORS = 8
 
@@ -86,7 +88,14 @@ B_WIND = B_SY + 1  # scratch: wind n, e, d [m/s]
 B_VD0 = B_WIND + 3  # scratch: vd at the start of the tick
 B_LEVEL = B_VD0 + 1  # scratch: 1.0 where a substep landed the vehicle (attitude to level)
 B_TENSION = B_LEVEL + 1  # scratch: summed tether impulse / substep
-N_BLOCK = B_TENSION + 1
+# the compiled pipeline's engine rows (`esm.rigs.sim.pipeline`): the vehicle's column of the
+# engine's `values` (row B_VALUES + esm.signals.INDEX[name]), its waypoint target n, e, h, yaw,
+# the start of its attempt [s] and its tick count
+B_VALUES = B_TENSION + 1
+B_TARGET = B_VALUES + N_SIGNALS
+B_ATTEMPT_T0 = B_TARGET + 4
+B_VTICKS = B_ATTEMPT_T0 + 1
+N_BLOCK = B_VTICKS + 1
 
 # ---- truth rows (for logging): NED->NEU converted, like the signals; then this tick's PID
 # outputs (copies of S_D_*), PID outputs at their limit (S_NSAT, f_l) and the 8 motor commands

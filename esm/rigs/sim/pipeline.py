@@ -6,8 +6,14 @@ an event (about ten times per flight), so `transitions` handles only the rare ev
 Semantics are the engine's (`esm.engine.batch`): each tick every running vehicle is stepped, its
 engine rows written, then its applicable transitions are tried in precedence order (outermost
 state first); the first that holds is reported. Event transitions hold when their event bit was
-raised in that tick. The call stops after the first tick in which any vehicle fired or raised an
-event, so all vehicles stay in lockstep on one clock.
+raised in that tick.
+
+The running vehicles are packed into the kernel's lane blocks (`esm.rigs.sim.kernel`), together
+with their column of the engine's `values` and their target, attempt start and tick count
+(`layout.B_VALUES` ...). Each tick runs the physics of every block, then the engine's numeric rows
+of every lane as one more vectorised phase (signals, times, setpoint slew, errors), then each
+vehicle's guards in scalar code, reading the block's values rows. A vehicle's `values` column is
+written back when it leaves its lane.
 """
 
 from __future__ import annotations
@@ -20,13 +26,23 @@ import numpy as np
 from esm.jit import hot
 from esm.mission.guardvm import holds, holds_fast, screen_passes
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.kernel import W, copy_lane, load_lane, motor_lag, store_lane, tick_block, write_signals, write_truth
-from esm.signals import INDEX
+from esm.rigs.sim.kernel import (
+    SIGNAL_NAMES,
+    SIGNAL_STATE,
+    W,
+    copy_lane,
+    load_lane,
+    motor_lag,
+    store_lane,
+    tick_block,
+    write_truth,
+)
+from esm.signals import INDEX, N_SIGNALS
 
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 14  # pipeline code revision 7
+LAYOUT_VERSION = 15  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -34,8 +50,12 @@ _ERR_N, _ERR_YAW, _ERR_POS = INDEX["err_n"], INDEX["err_yaw"], INDEX["err_pos"]
 _T_STATE, _T_ATTEMPT, _T_MISSION = INDEX["t_state"], INDEX["t_attempt"], INDEX["t_mission"]
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
-_EPS_S = 1e-9
-KEEP_NUM, KEEP_DEN = 1, 2  # as the Python engine: `after: 10 s` fires on the tick where 10 s have passed
+_EPS_S = 1e-9  # as the Python engine: `after: 10 s` fires on the tick where 10 s have passed
+#: block row of the `values` row of each signal the kernel writes (`kernel.SIGNAL_NAMES` order)
+_SIGNAL_VALUE = np.array([L.B_VALUES + INDEX[name] for name in SIGNAL_NAMES], dtype=np.int64)
+_CONSECUTIVE = (INDEX["e_sp"], INDEX["h_sp"], INDEX["yaw_sp"], INDEX["err_e"], INDEX["err_h"], INDEX["e"], INDEX["h"])
+if _CONSECUTIVE != (_NSP + 1, _NSP + 2, _NSP + 3, _ERR_N + 1, _ERR_N + 2, _N + 1, _N + 2):
+    raise RuntimeError("esm.signals: setpoint and error rows must be consecutive n, e, h (, yaw)")
 
 
 @numba.njit(cache=True, inline="always")
@@ -46,40 +66,49 @@ def _wrap(x: float) -> float:
 
 
 @hot(nogil=True, forceinline=True)
-def _engine_tick(X: np.ndarray, i: int, v: int, ev: int, vticks: np.ndarray, dt: float, rows: np.ndarray,
-                 values: np.ndarray, target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray,
-                 attempt_start: np.ndarray, leaf: np.ndarray, order: np.ndarray, ops: np.ndarray,
-                 args: np.ndarray, starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray,
-                 fast: np.ndarray, fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray,
-                 screen_n: np.ndarray, rest: np.ndarray, stack: np.ndarray) -> int:
-    """The engine's part of one tick of vehicle v, after the physics of lane i of block X: its
-    tick count, signal rows, times, the rate-limited setpoint (also written to the lane for the
-    next tick), errors, then its guards in precedence order. Returns the local id of the first
-    transition that holds, or -1. On ticks where the leaf's screen passes, only the guards it
-    does not cover (`rest`) are evaluated: the others are then known to be false
-    (`esm.mission.screen`)."""
-    lf = leaf[v]
-    vticks[v] += 1
-    t = vticks[v] * dt
-    write_signals(X, i, rows, values, v)
-    values[_T_MISSION, v] = t
-    values[_T_ATTEMPT, v] = t - attempt_start[v]
-    for r in range(4):  # rate-limited setpoint towards the target
-        step = target[r, v] - values[_NSP + r, v]
-        if r == 3:
-            step = _wrap(step)
-        step = min(max(step, -slew[r]), slew[r])
-        values[_NSP + r, v] += step
-    values[_YSP, v] = _wrap(values[_YSP, v])
-    for r in range(4):
-        X[(L.B_SP + r) * W + i] = values[_NSP + r, v]
-    for r in range(3):
-        values[_ERR_N + r, v] = values[_NSP + r, v] - values[_N + r, v]
-    values[_ERR_YAW, v] = _wrap(values[_YSP, v] - values[_YAW, v])
-    en, ee = values[_ERR_N, v], values[_ERR_N + 1, v]
-    values[_ERR_POS, v] = math.sqrt(en * en + ee * ee)
+def _engine_rows(X: np.ndarray, nl: int, dt: float, slew_n: float, slew_e: float, slew_h: float,
+                 slew_yaw: float) -> None:
+    """Vector phase after the physics: each lane's tick count, rig signal rows, times, the
+    rate-limited setpoint towards the target (also the kernel's setpoint for the next tick) and
+    the errors, in the lane's values rows; operation for operation as the Python engine. (Inner
+    loops are written out: LLVM vectorises only innermost loops.)"""
+    for k in range(len(SIGNAL_STATE)):
+        src, dst = SIGNAL_STATE[k] * W, _SIGNAL_VALUE[k] * W
+        for i in range(nl):
+            X[dst + i] = X[src + i]
+    for i in range(nl):
+        vt = X[L.B_VTICKS * W + i] + 1.0
+        X[L.B_VTICKS * W + i] = vt
+        t = vt * dt
+        val = L.B_VALUES * W + i
+        X[val + _T_MISSION * W] = t
+        X[val + _T_ATTEMPT * W] = t - X[L.B_ATTEMPT_T0 * W + i]
+        tg, sp = L.B_TARGET * W + i, val + _NSP * W
+        sp_n = X[sp] + min(max(X[tg] - X[sp], -slew_n), slew_n)
+        sp_e = X[sp + W] + min(max(X[tg + W] - X[sp + W], -slew_e), slew_e)
+        sp_h = X[sp + 2 * W] + min(max(X[tg + 2 * W] - X[sp + 2 * W], -slew_h), slew_h)
+        sp_y = _wrap(X[sp + 3 * W] + min(max(_wrap(X[tg + 3 * W] - X[sp + 3 * W]), -slew_yaw), slew_yaw))
+        X[sp], X[sp + W], X[sp + 2 * W], X[sp + 3 * W] = sp_n, sp_e, sp_h, sp_y
+        X[L.B_SP * W + i], X[(L.B_SP + 1) * W + i] = sp_n, sp_e
+        X[(L.B_SP + 2) * W + i], X[(L.B_SP + 3) * W + i] = sp_h, sp_y
+        en, ee = sp_n - X[val + _N * W], sp_e - X[val + _E * W]
+        X[val + _ERR_N * W], X[val + (_ERR_N + 1) * W] = en, ee
+        X[val + (_ERR_N + 2) * W] = sp_h - X[val + _H * W]
+        X[val + _ERR_YAW * W] = _wrap(sp_y - X[val + _YAW * W])
+        X[val + _ERR_POS * W] = math.sqrt(en * en + ee * ee)
+
+
+@hot(nogil=True, forceinline=True)
+def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: int, entered_at: np.ndarray,
+                   order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray, depth: np.ndarray,
+                   event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray, screen_rows: np.ndarray,
+                   screen_bounds: np.ndarray, screen_n: np.ndarray, rest: np.ndarray, stack: np.ndarray) -> int:
+    """Vehicle v's guards in precedence order, on its values column i (of a block's values rows)
+    at engine time t [s] in leaf lf; returns the local id of the first transition that holds, or
+    -1. On ticks where the leaf's screen passes, only the guards it does not cover (`rest`) are
+    evaluated: the others are then known to be false (`esm.mission.screen`)."""
     s_n = screen_n[lf]
-    quiet = s_n > 0 and screen_passes(screen_rows[lf], screen_bounds[lf], s_n, values, v)
+    quiet = s_n > 0 and screen_passes(screen_rows[lf], screen_bounds[lf], s_n, values, i)
     ranked = rest[lf] if quiet else order[lf]
     for r in range(len(ranked)):
         p = ranked[r]
@@ -88,57 +117,86 @@ def _engine_tick(X: np.ndarray, i: int, v: int, ev: int, vticks: np.ndarray, dt:
         if event_mask[p] != 0:
             ok = (ev & event_mask[p]) != 0
         else:
-            values[_T_STATE, v] = t + _EPS_S - entered_at[v, depth[p]]
+            values[_T_STATE, i] = t + _EPS_S - entered_at[v, depth[p]]
             if fast_n[p] != 0:
-                ok = holds_fast(fast[p], fast_n[p], values, v)
+                ok = holds_fast(fast[p], fast_n[p], values, i)
             else:
-                ok = holds(ops, args, starts[p], starts[p + 1], values, v, stack)
+                ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
         if ok:
             return p
     return -1
 
 
 @hot(nogil=True)
-def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, lane_v: np.ndarray, lane_of: np.ndarray,
-         n_live: int, state: np.ndarray, rng: np.ndarray, params: np.ndarray, fit_table: np.ndarray,
-         alpha: float, a_t: float, b_t: float, vticks: np.ndarray, start: np.ndarray, limit_ticks: int,
-         lock_ticks: int, lockstep: bool, dt: float, rows: np.ndarray, truth: np.ndarray, values: np.ndarray,
-         target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
-         leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
-         depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray,
-         screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray, rest: np.ndarray,
-         stack: np.ndarray, fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray,
-         samples: np.ndarray, sample_truth: np.ndarray) -> int:
+def _load(blocks: np.ndarray, rngs: np.ndarray, p: int, v: int, state: np.ndarray, rng: np.ndarray,
+          gains: np.ndarray, motors: np.ndarray, activity: np.ndarray, scoring: np.ndarray, values: np.ndarray,
+          target: np.ndarray, attempt_start: np.ndarray, vticks: np.ndarray) -> None:
+    """Lane p (block p // W) := vehicle v: kernel rows (`kernel.load_lane`) and engine rows."""
+    X, i = blocks[p // W], p % W
+    load_lane(X, rngs[p // W], i, state, rng, v, gains, motors, activity[v], values[_NSP:_NSP + 4], scoring[v])
+    for s in range(N_SIGNALS):
+        X[(L.B_VALUES + s) * W + i] = values[s, v]
+    for r in range(4):
+        X[(L.B_TARGET + r) * W + i] = target[r, v]
+    X[L.B_ATTEMPT_T0 * W + i] = attempt_start[v]
+    X[L.B_VTICKS * W + i] = vticks[v]
+
+
+@hot(nogil=True)
+def _store(blocks: np.ndarray, rngs: np.ndarray, p: int, v: int, state: np.ndarray, rng: np.ndarray,
+           values: np.ndarray, vticks: np.ndarray) -> None:
+    """Vehicle v := lane p: state, RNG, values column and tick count."""
+    X, i = blocks[p // W], p % W
+    store_lane(X, rngs[p // W], i, state, rng, v)
+    for s in range(N_SIGNALS):
+        values[s, v] = X[(L.B_VALUES + s) * W + i]
+    vticks[v] = int(X[L.B_VTICKS * W + i])
+
+
+@hot(nogil=True)
+def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray, lane_v: np.ndarray,
+         lane_of: np.ndarray, n_live: int, state: np.ndarray, rng: np.ndarray, params: np.ndarray,
+         fit_table: np.ndarray, alpha: float, a_t: float, b_t: float, slew: np.ndarray, vticks: np.ndarray,
+         start: np.ndarray, limit_ticks: int, lock_ticks: int, lockstep: bool, dt: float, truth: np.ndarray,
+         values: np.ndarray, entered_at: np.ndarray, leaf: np.ndarray, order: np.ndarray, ops: np.ndarray,
+         args: np.ndarray, starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
+         fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
+         rest: np.ndarray, stack: np.ndarray, fired: np.ndarray, raised: np.ndarray,
+         sample_vehicles: np.ndarray, samples: np.ndarray, sample_truth: np.ndarray) -> int:
     """The tick loop of `run_ticks` over the loaded lane blocks (`lane_v`: vehicle per lane or -1,
-    `lane_of`: lane per vehicle or -1, the first `n_live` lanes live), without reference counting
-    (`esm.jit`): a view of a block per tick and lane would otherwise cost two atomic operations.
-    Lockstep runs at most `lock_ticks`. Returns the ticks done (lockstep) or the most any vehicle
-    that left did."""
-    n_start = n_live
+    `lane_of`: lane per vehicle or -1, the first `n_live` lanes live; `grid`: the blocks as
+    (blocks, N_BLOCK, W)), without reference counting (`esm.jit`): a view per tick and lane would
+    otherwise cost two atomic operations. Lockstep runs at most `lock_ticks`. Returns the ticks
+    done (lockstep) or the most any vehicle that left did."""
     done = 0
     k = 0
+    nl = blocks.shape[1] // L.N_BLOCK  # = W, read from the array (see `kernel.tick_block`)
     while n_live > 0:
         if lockstep and k >= lock_ticks:
             break
-        for b in range((n_live + W - 1) // W):
+        nb = (n_live + W - 1) // W
+        for b in range(nb):
             tick_block(blocks[b], rngs[b], evs[b], params, fit_table, alpha, a_t, b_t)
+            _engine_rows(blocks[b], nl, dt, slew[0], slew[1], slew[2], slew[3])
         stop = False
         left = False
-        for p in range(((n_live + W - 1) // W) * W):
+        for p in range(nb * W):
             v = lane_v[p]
             if v < 0:
                 continue
             b, i = p // W, p % W
             ev = evs[b, i]
-            hit = _engine_tick(blocks[b], i, v, ev, vticks, dt, rows, values, target, slew, entered_at,
-                               attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast,
-                               fast_n, screen_rows, screen_bounds, screen_n, rest, stack)
+            t = blocks[b, L.B_VTICKS * W + i] * dt
+            hit = _first_holding(grid[b, L.B_VALUES:L.B_VALUES + N_SIGNALS], i, v, ev, t, leaf[v], entered_at,
+                                 order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
+                                 screen_bounds, screen_n, rest, stack)
             if hit >= 0 or ev != 0:
                 fired[v] = hit
                 raised[v] = ev
                 stop = True
-            if not lockstep and (hit >= 0 or ev != 0 or vticks[v] >= limit_ticks):
-                store_lane(blocks[b], rngs[b], i, state, rng, v)
+            if not lockstep and (hit >= 0 or ev != 0 or blocks[b, L.B_VTICKS * W + i] >= limit_ticks):
+                _store(blocks, rngs, p, v, state, rng, values, vticks)
+                write_truth(blocks[b], i, truth, v)
                 done = max(done, vticks[v] - start[v])
                 lane_v[p] = -1
                 lane_of[v] = -1
@@ -147,9 +205,11 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, lane_v: np.ndarr
             for j in range(len(sample_vehicles)):
                 v = sample_vehicles[j]
                 p = lane_of[v]
-                write_truth(blocks[p // W], p % W, truth, v)
-                for s in range(values.shape[0]):
-                    samples[k, s, j] = values[s, v]
+                b, i = p // W, p % W
+                for s in range(N_SIGNALS):  # a vehicle that is not running keeps its values
+                    samples[k, s, j] = blocks[b, (L.B_VALUES + s) * W + i] if p >= 0 else values[s, v]
+                if p >= 0:
+                    write_truth(blocks[b], i, truth, v)
                 for s in range(truth.shape[0]):
                     sample_truth[k, s, j] = truth[s, v]
             k += 1
@@ -158,79 +218,6 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, lane_v: np.ndarr
                 break
         elif left:
             n_live = _compact(blocks, rngs, lane_v, lane_of)
-            if n_live * KEEP_DEN < n_start * KEEP_NUM:
-                break
-    return done
-
-
-@numba.njit(cache=True, nogil=True)
-def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
-              motors: np.ndarray, fit_table: np.ndarray, rows: np.ndarray, truth: np.ndarray,
-              activity: np.ndarray, scoring: np.ndarray, running: np.ndarray, values: np.ndarray,
-              target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
-              leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
-              starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
-              fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
-              rest: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
-              fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
-              sample_truth: np.ndarray) -> int:
-    """Advance the batch; return the ticks done (lockstep) or the most any vehicle did.
-
-    state: (N_STATE, N); values: (N_SIGNALS, N) engine signal rows (read and written);
-    target: (4, N) waypoint target; slew: (4,) max setpoint step per tick; entered_at: (N, D) [s];
-    leaf: (N,) current leaf index; order: (n_leaves, P) local program ids in precedence order,
-    -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
-    event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, TERM_WIDTH)
-    and fast_n: (P,) programs that are plain `or`/`and` of comparisons (`guardvm.fast_terms`;
-    fast_n = 0: use the stack machine); screen_rows: (n_leaves, MAX_SCREEN, 2), screen_bounds:
-    (n_leaves, MAX_SCREEN, 2), screen_n: (n_leaves,) each leaf's screen (`esm.mission.screen`; count 0:
-    no screen), rest: (n_leaves, P) like `order`, the guards it does not cover; vticks: (N,) ticks
-    each vehicle has done (updated).
-
-    The running vehicles are packed into lane blocks (`esm.rigs.sim.kernel`) and advanced tick by
-    tick, block after block; after each tick the engine part runs for each vehicle.
-    lockstep: the call ends after the first tick in which any vehicle fired or raised an event
-    (at most `len(samples)` ticks; samples: (T, N_SIGNALS, K) and sample_truth: (T, N_TRUTH, K)
-    receive `sample_vehicles` (K,) every tick).
-    Otherwise a vehicle leaves its lane at its own transition or event, or at `limit_ticks`, and
-    the last live lane moves into the gap, so the blocks stay full (vehicles are independent
-    between events, so the records are the same as in lockstep).
-    Out: fired (N,) local id or -1, raised (N,) event bits of each vehicle's last tick."""
-    n = state.shape[1]
-    stack = np.empty(max(len(ops), 1))
-    alpha, a_t, b_t = motor_lag(params)
-    live = np.flatnonzero(running & ((vticks < limit_ticks) | lockstep))
-    for v in range(n):
-        fired[v] = -1
-        raised[v] = 0
-    n_live = len(live)
-    nb = (n_live + W - 1) // W
-    blocks = np.empty((max(nb, 1), L.N_BLOCK * W))
-    rngs = np.empty((max(nb, 1), W), np.uint64)
-    evs = np.zeros((max(nb, 1), W), np.int64)
-    lane_v = np.full(nb * W, -1, np.int64)  # vehicle in each lane (block * W + lane), -1 unused
-    lane_of = np.full(n, -1, np.int64)
-    start = vticks.copy()
-    sp = values[_NSP:_NSP + 4]
-    for p in range(nb * W):
-        v = live[p] if p < n_live else live[(p // W) * W]
-        load_lane(blocks[p // W], rngs[p // W], p % W, state, rng, v, gains, motors, activity[v], sp,
-                  scoring[v])
-        if p < n_live:
-            lane_v[p] = v
-            lane_of[v] = p
-    done = _fly(blocks, rngs, evs, lane_v, lane_of, n_live, state, rng, params, fit_table, alpha, a_t, b_t,
-                vticks, start, limit_ticks, min(len(samples), limit_ticks - start.max()), lockstep, dt, rows, truth, values, target, slew, entered_at,
-                attempt_start, leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
-                screen_bounds, screen_n, rest, stack, fired, raised, sample_vehicles, samples, sample_truth)
-    for p in range(len(lane_v)):
-        v = lane_v[p]
-        if v >= 0:
-            store_lane(blocks[p // W], rngs[p // W], p % W, state, rng, v)
-            done = max(done, vticks[v] - start[v])
-    for v in range(n):  # truth of every vehicle, as `SimRig.advance` leaves it
-        load_lane(blocks[0], rngs[0], 0, state, rng, v, gains, motors, activity[v], sp, scoring[v])
-        write_truth(blocks[0], 0, truth, v)
     return done
 
 
@@ -250,3 +237,80 @@ def _compact(blocks: np.ndarray, rngs: np.ndarray, lane_v: np.ndarray, lane_of: 
         v = lane_v[hi]
         lane_v[lo], lane_of[v] = v, lo
         lane_v[hi] = -1
+
+
+@numba.njit(cache=True, nogil=True)
+def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
+              motors: np.ndarray, fit_table: np.ndarray, truth: np.ndarray,
+              activity: np.ndarray, scoring: np.ndarray, running: np.ndarray, values: np.ndarray,
+              target: np.ndarray, slew: np.ndarray, entered_at: np.ndarray, attempt_start: np.ndarray,
+              leaf: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
+              starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
+              fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
+              rest: np.ndarray, vticks: np.ndarray, limit_ticks: int, lockstep: bool, dt: float,
+              fired: np.ndarray, raised: np.ndarray, sample_vehicles: np.ndarray, samples: np.ndarray,
+              sample_truth: np.ndarray) -> int:
+    """Advance the batch; return the ticks done (lockstep) or the most any vehicle did.
+
+    state: (N_STATE, N); values: (N_SIGNALS, N) engine signal rows (read and written; the rig
+    rows at `esm.signals.INDEX`); target: (4, N) waypoint target; slew: (4,) max setpoint step
+    per tick; entered_at: (N, D) [s];
+    leaf: (N,) current leaf index; order: (n_leaves, P) local program ids in precedence order,
+    -1 padded; ops/args/starts: packed programs (P); depth: (P,) owner depth for t_state;
+    event_mask: (P,) event bits (non-zero: an `on:` transition); fast: (P, MAX_TERMS, TERM_WIDTH)
+    and fast_n: (P,) programs that are plain `or`/`and` of comparisons (`guardvm.fast_terms`;
+    fast_n = 0: use the stack machine); screen_rows: (n_leaves, MAX_SCREEN, 2), screen_bounds:
+    (n_leaves, MAX_SCREEN, 2), screen_n: (n_leaves,) each leaf's screen (`esm.mission.screen`; count 0:
+    no screen), rest: (n_leaves, P) like `order`, the guards it does not cover; vticks: (N,) ticks
+    each vehicle has done (updated).
+
+    lockstep: the call ends after the first tick in which any vehicle fired or raised an event
+    (at most `len(samples)` ticks; samples: (T, N_SIGNALS, K) and sample_truth: (T, N_TRUTH, K)
+    receive `sample_vehicles` (K,) every tick).
+    Otherwise a vehicle leaves its lane at its own transition or event, or at `limit_ticks`, and
+    the last live lane moves into the gap, so the blocks stay full (vehicles are independent
+    between events, so the records are the same as in lockstep).
+    Out: fired (N,) local id or -1, raised (N,) event bits of each vehicle's last tick."""
+    n = state.shape[1]
+    stack = np.empty(max(len(ops), 1))
+    alpha, a_t, b_t = motor_lag(params)
+    live = np.flatnonzero(running & ((vticks < limit_ticks) | lockstep))
+    for v in range(n):
+        fired[v] = -1
+        raised[v] = 0
+    n_live = len(live)
+    nb = max((n_live + W - 1) // W, 1)
+    blocks = np.empty((nb, L.N_BLOCK * W))
+    rngs = np.empty((nb, W), np.uint64)
+    evs = np.zeros((nb, W), np.int64)
+    lane_v = np.full(nb * W, -1, np.int64)  # vehicle in each lane (block * W + lane), -1 unused
+    lane_of = np.full(n, -1, np.int64)
+    start = vticks.copy()
+    for p in range(nb * W):  # unused lanes fly a copy of their block's first vehicle
+        if n_live == 0:
+            break
+        v = live[p] if p < n_live else live[(p // W) * W]
+        _load(blocks, rngs, p, v, state, rng, gains, motors, activity, scoring, values, target, attempt_start,
+              vticks)
+        if p < n_live:
+            lane_v[p] = v
+            lane_of[v] = p
+    spare = np.empty((1, L.N_BLOCK * W))
+    spare_rng = np.empty((1, W), np.uint64)
+    for v in range(n):  # truth of every vehicle from its state, as `SimRig.advance` leaves it
+        _load(spare, spare_rng, 0, v, state, rng, gains, motors, activity, scoring, values, target, attempt_start,
+              vticks)
+        write_truth(spare[0], 0, truth, v)
+    lock_ticks = min(len(samples), limit_ticks - start.max())
+    done = _fly(blocks, rngs, evs, blocks.reshape(nb, L.N_BLOCK, W), lane_v, lane_of, n_live, state, rng,
+                params, fit_table, alpha, a_t, b_t, slew, vticks, start, limit_ticks, lock_ticks, lockstep, dt,
+                truth, values, entered_at, leaf, order, ops, args, starts, depth, event_mask, fast, fast_n,
+                screen_rows, screen_bounds, screen_n, rest, stack, fired, raised, sample_vehicles, samples,
+                sample_truth)
+    for p in range(len(lane_v)):
+        v = lane_v[p]
+        if v >= 0:
+            _store(blocks, rngs, p, v, state, rng, values, vticks)
+            write_truth(blocks[p // W], p % W, truth, v)
+            done = max(done, vticks[v] - start[v])
+    return done

@@ -29,11 +29,7 @@ from esm.rigs.sim import layout as L
 from esm.rigs.sim.profile import SimProfile, profile_from_source
 from esm.signals import INDEX, N_SIGNALS, RIG_SIGNALS
 
-_KERNEL_ORDER = (
-    "n", "e", "h", "roll", "pitch", "yaw", "vn", "ve", "vv", "p", "q", "r", "current",
-    "tether_distance", "tether_tension", "tracking", "link", "landed", "armed", "roll_sp",
-    "pitch_sp", "fitness",
-)
+_KERNEL_ORDER = kernel.SIGNAL_NAMES
 _EVENT_DETAIL = {
     "tracking_lost": "camera lost the tracking LED",
     "link_lost": "serial link dropped",
@@ -181,7 +177,7 @@ class SimRig:
             self._check_gains(commands)
         order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = program
         ticks = pipeline.run_ticks(
-            self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table, self.rows, self.truth,
+            self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
             np.asarray(commands.running, dtype=np.bool_), values, target, slew, entered_at, attempt_start,
             leaf, order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest,
