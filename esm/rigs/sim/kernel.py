@@ -78,7 +78,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 15  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 17  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -156,6 +156,20 @@ def _pid(e: float, de: float, integ: float, kp: float, ki: float, kd: float,
     return o, integ, sat
 
 
+@_jit_inline
+def _same(a: float, b: float) -> bool:
+    """a and b are the same float: equal and of the same sign (so 0.0 and -0.0 differ; nan
+    equals nothing)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@_jit_inline
+def _same_q(X: np.ndarray, i: int, row: int) -> bool:
+    """Lane i's quaternion (S_QW..S_QZ) is the one stored at rows row..row+3."""
+    return (_same(X[L.S_QW * W + i], X[row * W + i]) and _same(X[L.S_QX * W + i], X[(row + 1) * W + i])
+            and _same(X[L.S_QY * W + i], X[(row + 2) * W + i]) and _same(X[L.S_QZ * W + i], X[(row + 3) * W + i]))
+
+
 @_jit
 def ground_effect(rotor_r: float, z: float, cap: float) -> float:
     """T/T_inf = 1/(1 - (R/4z)^2), capped at `cap` (and = cap for z <= R/4)."""
@@ -212,11 +226,9 @@ def reset_lane(X: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> None:
 
 
 @_jit_inline
-def _wind_and_flags(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, a_t: float,
-                    b_t: float) -> None:
-    """Scalar phase before the controller: reset, armed/flying flags, cos/sin of the measured yaw,
-    fan wind and turbulence (rows B_WIND)."""
-    dt = prm[L.P_DT]
+def _flags(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
+    """Scalar phase at the start of a tick: reset, armed/flying flags, cos/sin of the measured
+    yaw of flying lanes."""
     for i in range(nl):
         e = 0
         act = int(X[L.B_ACT * W + i])
@@ -231,29 +243,75 @@ def _wind_and_flags(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm
         if flying:
             yaw = X[L.S_YAW * W + i]
             X[L.B_CY * W + i], X[L.B_SY * W + i] = math.cos(yaw), math.sin(yaw)
-        # fan: phase never reset; (cos, sin) of 2 pi phase rotated by the per-tick advance and
-        # renormalised (one Newton step), equal to cos/sin(2 pi phase) to rounding
-        ph = X[L.S_FAN_PHASE * W + i] + dt / prm[L.P_FAN_PERIOD]
+
+
+@_jit_inline
+def _draw_gauss(X: np.ndarray, nl: int, rng: np.ndarray) -> None:
+    """Vector phase: the tick's seven unconditional `_gauss` draws of every lane (rows B_GAUSS,
+    in the order the tick consumes them: nothing else draws between them)."""
+    for i in range(nl):
+        x = rng[i]
+        for k in range(7):
+            x ^= x >> np.uint64(12)
+            x ^= x << np.uint64(25)
+            x ^= x >> np.uint64(27)
+            y = x * np.uint64(0x2545F4914F6CDD1D)
+            m16 = np.uint64(0xFFFF)
+            tot = (y & m16) + ((y >> np.uint64(16)) & m16) + ((y >> np.uint64(32)) & m16) \
+                + (y >> np.uint64(48))
+            X[(L.B_GAUSS + k) * W + i] = (float(tot) + 2.0) * (1.0 / 65536.0) * _SQRT3 - 2.0 * _SQRT3
+        rng[i] = x
+
+
+@_jit_inline
+def _fan_geometry(X: np.ndarray, nl: int, dt_over_period: float, rc: float, rs: float, az0: float,
+                  half_sweep: float, fan_n: float, fan_e: float) -> None:
+    """Vector phase: the fan's sweep phase (never reset; (cos, sin) of 2 pi phase rotated by the
+    per-tick advance and renormalised by one Newton step, equal to cos/sin(2 pi phase) to
+    rounding), its azimuth and the vehicle's offset from it (rows B_FAN)."""
+    for i in range(nl):
+        ph = X[L.S_FAN_PHASE * W + i] + dt_over_period
         X[L.S_FAN_PHASE * W + i] = ph - math.floor(ph)
         fc, fs = X[L.S_FAN_COS * W + i], X[L.S_FAN_SIN * W + i]
-        rc, rs = prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S]
         fc, fs = fc * rc - fs * rs, fs * rc + fc * rs
         norm = 1.5 - 0.5 * (fc * fc + fs * fs)
-        X[L.S_FAN_COS * W + i], X[L.S_FAN_SIN * W + i] = fc * norm, fs * norm
-        az = prm[L.P_FAN_AZ0] + 0.5 * prm[L.P_FAN_SWEEP] * X[L.S_FAN_SIN * W + i]
-        dn, de_ = X[L.S_PN * W + i] - prm[L.P_FAN_N], X[L.S_PE * W + i] - prm[L.P_FAN_E]
+        fc, fs = fc * norm, fs * norm
+        X[L.S_FAN_COS * W + i], X[L.S_FAN_SIN * W + i] = fc, fs
+        dn, de_ = X[L.S_PN * W + i] - fan_n, X[L.S_PE * W + i] - fan_e
         dist_fan = math.sqrt(dn * dn + de_ * de_)
         un, ue = (dn / dist_fan, de_ / dist_fan) if dist_fan > 0.0 else (1.0, 0.0)
-        bearing = math.atan2(de_, dn)
-        dev = wrap_fast(bearing - az) / prm[L.P_FAN_BEAM]
-        wmag = prm[L.P_FAN_SPEED] * math.exp(-0.5 * dev * dev)
-        tn = a_t * X[L.S_TURB_N * W + i] + b_t * _gauss(rng, i)
-        te = a_t * X[L.S_TURB_E * W + i] + b_t * _gauss(rng, i)
-        td = a_t * X[L.S_TURB_D * W + i] + b_t * _gauss(rng, i)
+        X[L.B_FAN * W + i] = az0 + half_sweep * fs
+        X[(L.B_FAN + 1) * W + i], X[(L.B_FAN + 2) * W + i] = dn, de_
+        X[(L.B_FAN + 3) * W + i], X[(L.B_FAN + 4) * W + i] = un, ue
+
+
+@_jit_inline
+def _fan_speed(X: np.ndarray, nl: int, beam: float, speed: float) -> None:
+    """Scalar phase: wind speed at the vehicle, speed * exp(-dev^2 / (2 beam^2)) with dev the
+    angle between the fan axis and the fan->vehicle bearing (row B_WMAG)."""
+    for i in range(nl):
+        dn, de_ = X[(L.B_FAN + 1) * W + i], X[(L.B_FAN + 2) * W + i]
+        if not (_same(dn, X[L.B_BEARING * W + i]) and _same(de_, X[(L.B_BEARING + 1) * W + i])):
+            X[L.B_BEARING * W + i], X[(L.B_BEARING + 1) * W + i] = dn, de_
+            X[(L.B_BEARING + 2) * W + i] = math.atan2(de_, dn)  # kept while the vehicle rests
+        bearing = X[(L.B_BEARING + 2) * W + i]
+        dev = wrap_fast(bearing - X[L.B_FAN * W + i]) / beam
+        X[L.B_WMAG * W + i] = speed * math.exp(-0.5 * dev * dev)
+
+
+@_jit_inline
+def _wind(X: np.ndarray, nl: int, a_t: float, b_t: float, turb_sigma: float) -> None:
+    """Vector phase: first-order Gauss-Markov turbulence scaled by the local fan speed, and the
+    wind at the vehicle (rows B_WIND)."""
+    for i in range(nl):
+        tn = a_t * X[L.S_TURB_N * W + i] + b_t * X[L.B_GAUSS * W + i]
+        te = a_t * X[L.S_TURB_E * W + i] + b_t * X[(L.B_GAUSS + 1) * W + i]
+        td = a_t * X[L.S_TURB_D * W + i] + b_t * X[(L.B_GAUSS + 2) * W + i]
         X[L.S_TURB_N * W + i], X[L.S_TURB_E * W + i], X[L.S_TURB_D * W + i] = tn, te, td
-        ts = prm[L.P_TURB_SIGMA] * wmag
-        X[L.B_WIND * W + i] = wmag * un + ts * tn
-        X[(L.B_WIND + 1) * W + i] = wmag * ue + ts * te
+        wmag = X[L.B_WMAG * W + i]
+        ts = turb_sigma * wmag
+        X[L.B_WIND * W + i] = wmag * X[(L.B_FAN + 3) * W + i] + ts * tn
+        X[(L.B_WIND + 1) * W + i] = wmag * X[(L.B_FAN + 4) * W + i] + ts * te
         X[(L.B_WIND + 2) * W + i] = ts * td
 
 
@@ -328,7 +386,7 @@ def _substep(X: np.ndarray, nl: int, h: float, alpha: float, kt: float, kq: floa
              m: float, grav: float, c_lin: float, c_quad: float, c_rot: float, rotor_r: float,
              rotor_dz: float, ge_cap: float, h_rest: float) -> None:
     """Vector phase: one rigid-body substep of every lane (motor lag, ground effect, drag on
-    airspeed, semi-implicit Euler, quaternion, floor contact). Lanes that land get B_LEVEL = 1
+    airspeed, semi-implicit Euler, quaternion, floor contact). Lanes that land get S_LANDED = 1
     and need `_level` (their attitude is levelled there: it takes libm calls)."""
     for i in range(nl):
         pn, pe, pd = X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i]
@@ -403,13 +461,26 @@ def _substep(X: np.ndarray, nl: int, h: float, alpha: float, kt: float, kq: floa
 
 @_jit_inline
 def _level(X: np.ndarray, nl: int) -> None:
-    """Scalar phase: lanes that landed in this substep keep their yaw and lose roll and pitch."""
+    """Scalar phase: lanes that landed in this substep keep their yaw and lose roll and pitch.
+    A vehicle at rest feeds the same quaternion in substep after substep (or alternates between
+    two), so the last two results are memoised (B_LEVELLED) and reused for an identical input."""
     for i in range(nl):
         if X[L.S_LANDED * W + i] == 1.0:
-            qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-            yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
-            X[L.S_QW * W + i], X[L.S_QX * W + i] = math.cos(0.5 * yaw_c), 0.0
-            X[L.S_QY * W + i], X[L.S_QZ * W + i] = 0.0, math.sin(0.5 * yaw_c)
+            m = L.B_LEVELLED
+            if not _same_q(X, i, m):
+                if _same_q(X, i, m + 6):  # the older entry: swap the two
+                    for k in range(6):
+                        a, b = X[(m + k) * W + i], X[(m + 6 + k) * W + i]
+                        X[(m + k) * W + i], X[(m + 6 + k) * W + i] = b, a
+                else:
+                    qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+                    yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+                    for k in range(6):
+                        X[(m + 6 + k) * W + i] = X[(m + k) * W + i]
+                    X[m * W + i], X[(m + 1) * W + i], X[(m + 2) * W + i], X[(m + 3) * W + i] = qw, qx, qy, qz
+                    X[(m + 4) * W + i], X[(m + 5) * W + i] = math.cos(0.5 * yaw_c), math.sin(0.5 * yaw_c)
+            X[L.S_QW * W + i], X[L.S_QX * W + i] = X[(m + 4) * W + i], 0.0
+            X[L.S_QY * W + i], X[L.S_QZ * W + i] = 0.0, X[(m + 5) * W + i]
 
 
 @_jit_inline
@@ -503,42 +574,80 @@ def _after_physics(X: np.ndarray, nl: int, dt: float, nsub: int, kt: float, t_ho
 
 
 @_jit_inline
-def _sense(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
-    """Scalar phase: IMU attitude and rates, complementary height filter with the 20 Hz
-    rangefinder, faults (camera dropout, link drop), the delayed 60 Hz camera and the regression
-    velocities, for every lane."""
-    dt = prm[L.P_DT]
+def _euler(X: np.ndarray, nl: int) -> None:
+    """Scalar phase: the true roll, pitch, yaw of every lane (rows B_EULER), kept from the last
+    tick when the quaternion has not changed (B_EULER_Q)."""
     for i in range(nl):
+        if _same_q(X, i, L.B_EULER_Q):
+            continue
         qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        X[L.B_EULER_Q * W + i], X[(L.B_EULER_Q + 1) * W + i] = qw, qx
+        X[(L.B_EULER_Q + 2) * W + i], X[(L.B_EULER_Q + 3) * W + i] = qy, qz
         r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
         r10 = 2.0 * (qx * qy + qw * qz)
         r20 = 2.0 * (qx * qz - qw * qy)
         r21 = 2.0 * (qy * qz + qw * qx)
         r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        roll_t = math.atan2(r21, r22)
-        pitch_t = -math.asin(min(max(r20, -1.0), 1.0))
-        yaw_t = math.atan2(r10, r00)
-        sig = prm[L.P_IMU_SIGMA]
-        mr = roll_t + sig * _gauss(rng, i)
-        mp = pitch_t + sig * _gauss(rng, i)
-        my = wrap_fast(yaw_t + sig * _gauss(rng, i))
+        X[L.B_EULER * W + i] = math.atan2(r21, r22)
+        X[(L.B_EULER + 1) * W + i] = -math.asin(min(max(r20, -1.0), 1.0))
+        X[(L.B_EULER + 2) * W + i] = math.atan2(r10, r00)
+
+
+@_jit_inline
+def _wrap_once(a: float) -> float:
+    """`wrap_fast` for |a| < 3 pi, where it subtracts or adds at most one turn (the same
+    operations), written without loops so that the lane loop vectorises."""
+    a = a - _TWO_PI if a > math.pi else a
+    return a + _TWO_PI if a <= -math.pi else a
+
+
+@_jit_inline
+def _imu(X: np.ndarray, nl: int, dt: float, sig: float, acc_sigma: float) -> None:
+    """Vector phase: IMU attitude (true + noise), rates from consecutive attitudes and the
+    complementary filter's prediction from the noisy vertical acceleration (S_HF, S_VF)."""
+    for i in range(nl):
+        mr = X[L.B_EULER * W + i] + sig * X[(L.B_GAUSS + 3) * W + i]
+        mp = X[(L.B_EULER + 1) * W + i] + sig * X[(L.B_GAUSS + 4) * W + i]
+        my = X[(L.B_EULER + 2) * W + i] + sig * X[(L.B_GAUSS + 5) * W + i]
+        # wrap_fast of my and of the yaw step, one turn at most: equal to wrap_fast whenever the
+        # result is in (-pi, pi] (always, unless the noise is several radians); `_sense` redoes
+        # a lane where it is not
+        my = _wrap_once(my)
         X[L.S_P * W + i] = (mr - X[L.S_PREV_ROLL * W + i]) / dt
         X[L.S_Q * W + i] = (mp - X[L.S_PREV_PITCH * W + i]) / dt
-        X[L.S_R * W + i] = wrap_fast(my - X[L.S_PREV_YAW * W + i]) / dt
+        step = _wrap_once(my - X[L.S_PREV_YAW * W + i])
+        X[L.S_R * W + i] = step / dt
+        X[L.B_YAW_STEP * W + i], X[(L.B_YAW_STEP + 1) * W + i] = X[L.S_PREV_YAW * W + i], step
         X[L.S_PREV_ROLL * W + i], X[L.S_PREV_PITCH * W + i], X[L.S_PREV_YAW * W + i] = mr, mp, my
         X[L.S_ROLL * W + i], X[L.S_PITCH * W + i], X[L.S_YAW * W + i] = mr, mp, my
-        # height: complementary filter of vertical acceleration and the 20 Hz rangefinder
-        a_up = X[L.S_ACC_UP * W + i] + prm[L.P_ACC_SIGMA] * _gauss(rng, i)
-        hf = X[L.S_HF * W + i] + X[L.S_VF * W + i] * dt + 0.5 * a_up * dt * dt
-        vf = X[L.S_VF * W + i] + a_up * dt
+        a_up = X[L.S_ACC_UP * W + i] + acc_sigma * X[(L.B_GAUSS + 6) * W + i]
+        X[L.S_HF * W + i] = X[L.S_HF * W + i] + X[L.S_VF * W + i] * dt + 0.5 * a_up * dt * dt
+        X[L.S_VF * W + i] = X[L.S_VF * W + i] + a_up * dt
+
+
+@_jit_inline
+def _sense(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
+    """Scalar phase after `_imu`: the 20 Hz rangefinder correction of the height filter, faults
+    (camera dropout, link drop), the delayed 60 Hz camera and the regression velocities."""
+    dt = prm[L.P_DT]
+    for i in range(nl):
+        my, step = X[L.S_YAW * W + i], X[(L.B_YAW_STEP + 1) * W + i]
+        if not (-math.pi < my <= math.pi and -math.pi < step <= math.pi):
+            # beyond `_imu`'s one-turn wraps (both are exact when they land in range): redo
+            my = wrap_fast(X[(L.B_EULER + 2) * W + i] + prm[L.P_IMU_SIGMA] * X[(L.B_GAUSS + 5) * W + i])
+            X[L.S_R * W + i] = wrap_fast(my - X[L.B_YAW_STEP * W + i]) / dt
+            X[L.S_PREV_YAW * W + i] = my
+            X[L.S_YAW * W + i] = my
+        hf, vf = X[L.S_HF * W + i], X[L.S_VF * W + i]
         acc = X[L.S_RF_ACC * W + i] + prm[L.P_RF_RATE] * dt
         if acc >= 1.0:
             acc -= 1.0
+            roll_t, pitch_t = X[L.B_EULER * W + i], X[(L.B_EULER + 1) * W + i]
             rf = -X[L.S_PD * W + i] / max(math.cos(roll_t) * math.cos(pitch_t), 0.1)
             rf += prm[L.P_RF_SIGMA] * _gauss(rng, i)
             if prm[L.P_SPIKE_PROB] > 0.0 and _rand(rng, i) < prm[L.P_SPIKE_PROB]:
                 rf += prm[L.P_SPIKE_MAG]
-            innov = rf * math.cos(mr) * math.cos(mp) - hf
+            innov = rf * math.cos(X[L.S_ROLL * W + i]) * math.cos(X[L.S_PITCH * W + i]) - hf
             if abs(innov) > prm[L.P_SPIKE_REJECT]:
                 ev[i] |= L.EV_INVALID_SENSOR
             else:
@@ -616,7 +725,12 @@ def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, 
     nl = len(X) // L.N_BLOCK
     dt = prm[L.P_DT]
     nmot = int(prm[L.P_NMOT])
-    _wind_and_flags(X, nl, rng, ev, prm, a_t, b_t)
+    _flags(X, nl, rng, ev, prm)
+    _draw_gauss(X, nl, rng)
+    _fan_geometry(X, nl, dt / prm[L.P_FAN_PERIOD], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S], prm[L.P_FAN_AZ0],
+                  0.5 * prm[L.P_FAN_SWEEP], prm[L.P_FAN_N], prm[L.P_FAN_E])
+    _fan_speed(X, nl, prm[L.P_FAN_BEAM], prm[L.P_FAN_SPEED])
+    _wind(X, nl, a_t, b_t, prm[L.P_TURB_SIGMA])
     _controller(X, nl, dt, prm[L.P_PWM_MIN], prm[L.P_PWM_MAX], prm[L.P_WIDLE], prm[L.P_WMAX],
                 prm[L.P_DELTA_LIM], prm[L.P_ERR_ATT], prm[L.P_ERR_POS], prm[L.P_ERR_H],
                 prm[L.P_TILT_SP], prm[L.P_PWM_TRIM], nmot)
@@ -635,6 +749,8 @@ def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, 
         _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
     _after_physics(X, nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER], prm[L.P_I_IDLE],
                    nmot, prm[L.P_TETHER_DZ])
+    _euler(X, nl)
+    _imu(X, nl, dt, prm[L.P_IMU_SIGMA], prm[L.P_ACC_SIGMA])
     _sense(X, nl, rng, ev, prm)
     _fitness(X, nl, table)
 
@@ -665,6 +781,8 @@ def load_lane(X: np.ndarray, rngb: np.ndarray, i: int, state: np.ndarray, rng: n
     for r in range(4):
         X[(L.B_SP + r) * W + i] = setpoint[r, v]
     X[L.B_SCORING * W + i] = 1.0 if scoring else 0.0
+    for k in range(L.B_EULER_Q, L.B_LEVELLED + 12):  # memos: nan equals nothing
+        X[k * W + i] = np.nan
 
 
 @_jit

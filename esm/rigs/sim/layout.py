@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 15
+LAYOUT_VERSION = 17
 
 MAX_MOTORS = 8
 
@@ -86,12 +86,22 @@ B_CY = B_FLYING + 1  # scratch: cos and sin of the measured yaw
 B_SY = B_CY + 1
 B_WIND = B_SY + 1  # scratch: wind n, e, d [m/s]
 B_VD0 = B_WIND + 3  # scratch: vd at the start of the tick
-B_LEVEL = B_VD0 + 1  # scratch: 1.0 where a substep landed the vehicle (attitude to level)
-B_TENSION = B_LEVEL + 1  # scratch: summed tether impulse / substep
+B_TENSION = B_VD0 + 1  # scratch: summed tether impulse / substep
+B_GAUSS = B_TENSION + 1  # scratch: the tick's 7 unconditional normal draws (turbulence n, e, d; IMU roll,
+#                          pitch, yaw; accelerometer), in stream order
+B_FAN = B_GAUSS + 7  # scratch: fan azimuth [rad], vehicle offset from the fan n, e [m], its unit vector n, e
+B_WMAG = B_FAN + 5  # scratch: fan wind speed at the vehicle [m/s]
+B_EULER = B_WMAG + 1  # scratch: true roll, pitch, yaw [rad]
+B_YAW_STEP = B_EULER + 3  # scratch: the previous measured yaw, and the wrapped step to this one [rad]
+# memos of libm-bound results for unchanged inputs (a vehicle at rest repeats them every tick);
+# `kernel.load_lane` fills them with nan, which equals nothing
+B_EULER_Q = B_YAW_STEP + 2  # the quaternion w, x, y, z that B_EULER was computed from
+B_BEARING = B_EULER_Q + 4  # fan offset n, e [m] and the bearing atan2(e, n) [rad] computed from it
+B_LEVELLED = B_BEARING + 3  # two entries of `_level`: quaternion in (4), levelled w, z out (2)
 # the compiled pipeline's engine rows (`esm.rigs.sim.pipeline`): the vehicle's column of the
 # engine's `values` (row B_VALUES + esm.signals.INDEX[name]), its waypoint target n, e, h, yaw,
 # the start of its attempt [s] and its tick count
-B_VALUES = B_TENSION + 1
+B_VALUES = B_LEVELLED + 12
 B_TARGET = B_VALUES + N_SIGNALS
 B_ATTEMPT_T0 = B_TARGET + 4
 B_VTICKS = B_ATTEMPT_T0 + 1

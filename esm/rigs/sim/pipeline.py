@@ -42,7 +42,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 15  # pipeline code revision 7
+LAYOUT_VERSION = 17  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -99,16 +99,34 @@ def _engine_rows(X: np.ndarray, nl: int, dt: float, slew_n: float, slew_e: float
 
 
 @hot(nogil=True, forceinline=True)
-def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: int, entered_at: np.ndarray,
-                   order: np.ndarray, ops: np.ndarray, args: np.ndarray, starts: np.ndarray, depth: np.ndarray,
-                   event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray, screen_rows: np.ndarray,
-                   screen_bounds: np.ndarray, screen_n: np.ndarray, rest: np.ndarray, stack: np.ndarray) -> int:
+def _screen_block(values: np.ndarray, nl: int, rows: np.ndarray, bounds: np.ndarray, count: int,
+                  quiet: np.ndarray) -> None:
+    """`guardvm.screen_passes` for the nl lanes of one block's values rows at once (they share
+    the leaf whose screen this is): quiet[i] = 1 where lane i lies inside every interval."""
+    for i in range(nl):
+        quiet[i] = 1
+    for j in range(count):
+        r, rel = rows[j, 0], rows[j, 1]
+        lo, hi = bounds[j, 0], bounds[j, 1]
+        if rel >= 0:
+            for i in range(nl):
+                x, y = values[r, i], values[rel, i]
+                quiet[i] &= (y + lo < x) & (x < y + hi)
+        else:
+            for i in range(nl):
+                x = values[r, i]
+                quiet[i] &= (lo < x) & (x < hi)
+
+
+@hot(nogil=True, forceinline=True)
+def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: int, quiet: bool,
+                   entered_at: np.ndarray, order: np.ndarray, ops: np.ndarray, args: np.ndarray,
+                   starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
+                   fast_n: np.ndarray, rest: np.ndarray, stack: np.ndarray) -> int:
     """Vehicle v's guards in precedence order, on its values column i (of a block's values rows)
     at engine time t [s] in leaf lf; returns the local id of the first transition that holds, or
-    -1. On ticks where the leaf's screen passes, only the guards it does not cover (`rest`) are
+    -1. When the leaf's screen passed (`quiet`), only the guards it does not cover (`rest`) are
     evaluated: the others are then known to be false (`esm.mission.screen`)."""
-    s_n = screen_n[lf]
-    quiet = s_n > 0 and screen_passes(screen_rows[lf], screen_bounds[lf], s_n, values, i)
     ranked = rest[lf] if quiet else order[lf]
     for r in range(len(ranked)):
         p = ranked[r]
@@ -161,7 +179,7 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
          values: np.ndarray, entered_at: np.ndarray, leaf: np.ndarray, order: np.ndarray, ops: np.ndarray,
          args: np.ndarray, starts: np.ndarray, depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray,
          fast_n: np.ndarray, screen_rows: np.ndarray, screen_bounds: np.ndarray, screen_n: np.ndarray,
-         rest: np.ndarray, stack: np.ndarray, fired: np.ndarray, raised: np.ndarray,
+         rest: np.ndarray, stack: np.ndarray, quiet: np.ndarray, fired: np.ndarray, raised: np.ndarray,
          sample_vehicles: np.ndarray, samples: np.ndarray, sample_truth: np.ndarray) -> int:
     """The tick loop of `run_ticks` over the loaded lane blocks (`lane_v`: vehicle per lane or -1,
     `lane_of`: lane per vehicle or -1, the first `n_live` lanes live; `grid`: the blocks as
@@ -180,16 +198,30 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
             _engine_rows(blocks[b], nl, dt, slew[0], slew[1], slew[2], slew[3])
         stop = False
         left = False
+        screened = -1
         for p in range(nb * W):
             v = lane_v[p]
             if v < 0:
                 continue
             b, i = p // W, p % W
+            vals = grid[b, L.B_VALUES:L.B_VALUES + N_SIGNALS]
+            if b != screened:  # screen the block's lanes together when they share the leaf
+                screened = b
+                lf0, same = leaf[v], True
+                for q in range(b * W, b * W + W):
+                    same = same and (lane_v[q] < 0 or leaf[lane_v[q]] == lf0)
+                if same and screen_n[lf0] > 0:
+                    _screen_block(vals, nl, screen_rows[lf0], screen_bounds[lf0], screen_n[lf0], quiet)
+                else:
+                    for q in range(W):
+                        u = lane_v[b * W + q]
+                        lq = leaf[u] if u >= 0 else lf0
+                        quiet[q] = screen_n[lq] > 0 and screen_passes(screen_rows[lq], screen_bounds[lq],
+                                                                        screen_n[lq], vals, q)
             ev = evs[b, i]
             t = blocks[b, L.B_VTICKS * W + i] * dt
-            hit = _first_holding(grid[b, L.B_VALUES:L.B_VALUES + N_SIGNALS], i, v, ev, t, leaf[v], entered_at,
-                                 order, ops, args, starts, depth, event_mask, fast, fast_n, screen_rows,
-                                 screen_bounds, screen_n, rest, stack)
+            hit = _first_holding(vals, i, v, ev, t, leaf[v], quiet[i] != 0, entered_at, order, ops, args, starts,
+                                 depth, event_mask, fast, fast_n, rest, stack)
             if hit >= 0 or ev != 0:
                 fired[v] = hit
                 raised[v] = ev
@@ -305,8 +337,8 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
     done = _fly(blocks, rngs, evs, blocks.reshape(nb, L.N_BLOCK, W), lane_v, lane_of, n_live, state, rng,
                 params, fit_table, alpha, a_t, b_t, slew, vticks, start, limit_ticks, lock_ticks, lockstep, dt,
                 truth, values, entered_at, leaf, order, ops, args, starts, depth, event_mask, fast, fast_n,
-                screen_rows, screen_bounds, screen_n, rest, stack, fired, raised, sample_vehicles, samples,
-                sample_truth)
+                screen_rows, screen_bounds, screen_n, rest, stack, np.zeros(W, np.uint8), fired, raised,
+                sample_vehicles, samples, sample_truth)
     for p in range(len(lane_v)):
         v = lane_v[p]
         if v >= 0:
