@@ -54,7 +54,7 @@ def score(e: float, lim: float, core: float) -> float:
     return 3.0 * (core - e) / (4.0 * core) + 0.25
 
 
-@hot(fastmath=False, error_model="numpy", inline="always")
+@hot(fastmath=False, error_model="numpy", forceinline=True)
 def score_scaled(e: float, lim: float, core: float, k_out: float, k_in: float) -> float:
     """`score` with its slopes k_out = 1/(4 (l - l_c)), k_in = 3/(4 l_c) precomputed (equal up
     to rounding)."""
@@ -76,20 +76,20 @@ def fitness_table(limits: np.ndarray) -> np.ndarray:
     return table
 
 
-@hot(fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy", forceinline=True)
 def wrap(a: float) -> float:
     """wrap(gamma) = atan2(sin gamma, cos gamma), in (-pi, pi]: computed as the exact reduction
     by whole turns (equal up to rounding, three transcendental calls cheaper per cycle)."""
     return a - _TWO_PI * math.ceil((a - math.pi) * _INV_TWO_PI)
 
 
-@hot(fastmath=False, error_model="numpy", inline="always")
+@hot(fastmath=False, error_model="numpy", forceinline=True)
 def _term(e: float, table: np.ndarray, j: int) -> float:
     """score_scaled of `e` against limit pair (j, j + 1) of `table`."""
     return score_scaled(e, table[0, j], table[0, j + 1], table[1, j], table[1, j + 1])
 
 
-@hot(fastmath=False, error_model="numpy")
+@hot(fastmath=False, error_model="numpy", forceinline=True)
 def components(
     err_n: float, err_e: float, err_h: float, err_yaw: float,
     err_roll: float, err_pitch: float,

@@ -78,7 +78,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 17  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 19  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -484,6 +484,21 @@ def _level(X: np.ndarray, nl: int) -> None:
 
 
 @_jit_inline
+def _any_taut(X: np.ndarray, nl: int, td: float) -> bool:
+    """Vector phase: whether any lane's tether attachment is beyond the tether length (the test
+    `_tether` makes), so that the common all-slack substep skips the constraint altogether."""
+    taut = 0
+    for i in range(nl):
+        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
+        an = X[L.S_PN * W + i] + td * (2.0 * (qx * qz + qw * qy))
+        ae = X[L.S_PE * W + i] + td * (2.0 * (qy * qz - qw * qx))
+        ad = X[L.S_PD * W + i] + td * (1.0 - 2.0 * (qx * qx + qy * qy))
+        tl = X[L.S_TETHER_L * W + i]
+        taut |= an * an + ae * ae + ad * ad > tl * tl
+    return taut != 0
+
+
+@_jit_inline
 def _tether(X: np.ndarray, nl: int, td: float, h: float, m: float, ixx: float, iyy: float,
             izz: float) -> None:
     """Vector phase: the inextensible tether of every lane (module docstring); adds the impulse
@@ -704,13 +719,18 @@ def _fitness(X: np.ndarray, nl: int, table: np.ndarray) -> None:
             X[L.S_VN_EST * W + i], X[L.S_VE_EST * W + i], X[L.S_VV_EST * W + i], X[L.S_P * W + i],
             X[L.S_Q * W + i], X[L.S_NSAT * W + i], table)
         on = X[L.B_SCORING * W + i] == 1.0 and X[L.B_ACT * W + i] != RESET
-        f = 0.0
-        for k in range(8):
-            f += terms[k]
-            fc = X[(L.S_FC + k) * W + i] + terms[k]
-            X[(L.S_FC + k) * W + i] = fc if on else X[(L.S_FC + k) * W + i]
-        fit = X[L.S_FITNESS * W + i] + f
-        X[L.S_FITNESS * W + i] = fit if on else X[L.S_FITNESS * W + i]
+        t0, t1, t2, t3, t4, t5, t6, t7 = terms  # written out: LLVM vectorises only innermost loops
+        # selects, not a branch around the stores: LLVM vectorises the loop only without one
+        fc = L.S_FC * W + i
+        X[fc] += t0 if on else 0.0
+        X[fc + W] += t1 if on else 0.0
+        X[fc + 2 * W] += t2 if on else 0.0
+        X[fc + 3 * W] += t3 if on else 0.0
+        X[fc + 4 * W] += t4 if on else 0.0
+        X[fc + 5 * W] += t5 if on else 0.0
+        X[fc + 6 * W] += t6 if on else 0.0
+        X[fc + 7 * W] += t7 if on else 0.0
+        X[L.S_FITNESS * W + i] += (t0 + t1 + t2 + t3 + t4 + t5 + t6 + t7) if on else 0.0
         X[L.S_TICKS * W + i] += 1.0
 
 
@@ -746,7 +766,8 @@ def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, 
                  prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
                  prm[L.P_H_REST])
         _level(X, nl)
-        _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
+        if _any_taut(X, nl, prm[L.P_TETHER_DZ]):
+            _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
     _after_physics(X, nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER], prm[L.P_I_IDLE],
                    nmot, prm[L.P_TETHER_DZ])
     _euler(X, nl)

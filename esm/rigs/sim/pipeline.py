@@ -42,7 +42,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 17  # pipeline code revision 7
+LAYOUT_VERSION = 19  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
