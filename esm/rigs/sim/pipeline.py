@@ -25,6 +25,7 @@ import numpy as np
 
 from esm.jit import hot
 from esm.mission.guardvm import holds, holds_fast, screen_passes
+from esm.mission.program import Op
 from esm.rigs.sim import layout as L
 from esm.rigs.sim.kernel import (
     SIGNAL_NAMES,
@@ -42,7 +43,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 19  # pipeline code revision 7
+LAYOUT_VERSION = 20  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -51,8 +52,11 @@ _T_STATE, _T_ATTEMPT, _T_MISSION = INDEX["t_state"], INDEX["t_attempt"], INDEX["
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 _EPS_S = 1e-9  # as the Python engine: `after: 10 s` fires on the tick where 10 s have passed
-#: block row of the `values` row of each signal the kernel writes (`kernel.SIGNAL_NAMES` order)
-_SIGNAL_VALUE = np.array([L.B_VALUES + INDEX[name] for name in SIGNAL_NAMES], dtype=np.int64)
+#: the block row that holds each `values` row: a rig signal is read where the kernel keeps it
+#: (its state row), an engine signal from the lane's values rows (B_VALUES + row)
+BLOCK_ROW = L.B_VALUES + np.arange(N_SIGNALS, dtype=np.int64)
+BLOCK_ROW[[INDEX[name] for name in SIGNAL_NAMES]] = SIGNAL_STATE
+_T_STATE_ROW = L.B_VALUES + _T_STATE
 _CONSECUTIVE = (INDEX["e_sp"], INDEX["h_sp"], INDEX["yaw_sp"], INDEX["err_e"], INDEX["err_h"], INDEX["e"], INDEX["h"])
 if _CONSECUTIVE != (_NSP + 1, _NSP + 2, _NSP + 3, _ERR_N + 1, _ERR_N + 2, _N + 1, _N + 2):
     raise RuntimeError("esm.signals: setpoint and error rows must be consecutive n, e, h (, yaw)")
@@ -65,17 +69,32 @@ def _wrap(x: float) -> float:
     return x - _TWO_PI * np.rint(x * _INV_TWO_PI)
 
 
+def block_program(program: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """The engine's packed program (`BatchEngine._program`) with every signal row replaced by its
+    block row (`BLOCK_ROW`), so that the guards read a lane block (`(N_BLOCK, W)`) directly:
+    the SIGNAL operands of the stack programs, the rows of the fast terms (columns 0 and 4) and
+    of the screens (-1, none, stays)."""
+    order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = program
+    args = args.copy()
+    sig = ops == int(Op.SIGNAL)
+    args[sig] = BLOCK_ROW[args[sig].astype(np.int64)]
+    fast = fast.copy()
+    for col in (0, 4):
+        rows = fast[..., col]
+        used = rows >= 0
+        rows[used] = BLOCK_ROW[rows[used].astype(np.int64)]
+    s_rows = np.where(s_rows >= 0, BLOCK_ROW[np.maximum(s_rows, 0)], s_rows)
+    return order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest
+
+
 @hot(nogil=True, forceinline=True)
 def _engine_rows(X: np.ndarray, nl: int, dt: float, slew_n: float, slew_e: float, slew_h: float,
                  slew_yaw: float) -> None:
-    """Vector phase after the physics: each lane's tick count, rig signal rows, times, the
-    rate-limited setpoint towards the target (also the kernel's setpoint for the next tick) and
-    the errors, in the lane's values rows; operation for operation as the Python engine. (Inner
-    loops are written out: LLVM vectorises only innermost loops.)"""
-    for k in range(len(SIGNAL_STATE)):
-        src, dst = SIGNAL_STATE[k] * W, _SIGNAL_VALUE[k] * W
-        for i in range(nl):
-            X[dst + i] = X[src + i]
+    """Vector phase after the physics: each lane's tick count, times, the rate-limited setpoint
+    towards the target (also the kernel's setpoint for the next tick) and the errors, in the
+    lane's values rows; operation for operation as the Python engine. (Inner loops are written
+    out: LLVM vectorises only innermost loops.) The rig signals stay in the state rows, where
+    the guards read them (`BLOCK_ROW`)."""
     for i in range(nl):
         vt = X[L.B_VTICKS * W + i] + 1.0
         X[L.B_VTICKS * W + i] = vt
@@ -91,10 +110,10 @@ def _engine_rows(X: np.ndarray, nl: int, dt: float, slew_n: float, slew_e: float
         X[sp], X[sp + W], X[sp + 2 * W], X[sp + 3 * W] = sp_n, sp_e, sp_h, sp_y
         X[L.B_SP * W + i], X[(L.B_SP + 1) * W + i] = sp_n, sp_e
         X[(L.B_SP + 2) * W + i], X[(L.B_SP + 3) * W + i] = sp_h, sp_y
-        en, ee = sp_n - X[val + _N * W], sp_e - X[val + _E * W]
+        en, ee = sp_n - X[L.S_N_EST * W + i], sp_e - X[L.S_E_EST * W + i]
         X[val + _ERR_N * W], X[val + (_ERR_N + 1) * W] = en, ee
-        X[val + (_ERR_N + 2) * W] = sp_h - X[val + _H * W]
-        X[val + _ERR_YAW * W] = _wrap(sp_y - X[val + _YAW * W])
+        X[val + (_ERR_N + 2) * W] = sp_h - X[L.S_HF * W + i]
+        X[val + _ERR_YAW * W] = _wrap(sp_y - X[L.S_YAW * W + i])
         X[val + _ERR_POS * W] = math.sqrt(en * en + ee * ee)
 
 
@@ -135,7 +154,7 @@ def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: in
         if event_mask[p] != 0:
             ok = (ev & event_mask[p]) != 0
         else:
-            values[_T_STATE, i] = t + _EPS_S - entered_at[v, depth[p]]
+            values[_T_STATE_ROW, i] = t + _EPS_S - entered_at[v, depth[p]]
             if fast_n[p] != 0:
                 ok = holds_fast(fast[p], fast_n[p], values, i)
             else:
@@ -167,7 +186,7 @@ def _store(blocks: np.ndarray, rngs: np.ndarray, p: int, v: int, state: np.ndarr
     X, i = blocks[p // W], p % W
     store_lane(X, rngs[p // W], i, state, rng, v)
     for s in range(N_SIGNALS):
-        values[s, v] = X[(L.B_VALUES + s) * W + i]
+        values[s, v] = X[BLOCK_ROW[s] * W + i]
     vticks[v] = int(X[L.B_VTICKS * W + i])
 
 
@@ -204,7 +223,7 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
             if v < 0:
                 continue
             b, i = p // W, p % W
-            vals = grid[b, L.B_VALUES:L.B_VALUES + N_SIGNALS]
+            vals = grid[b]
             if b != screened:  # screen the block's lanes together when they share the leaf
                 screened = b
                 lf0, same = leaf[v], True
@@ -239,7 +258,7 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
                 p = lane_of[v]
                 b, i = p // W, p % W
                 for s in range(N_SIGNALS):  # a vehicle that is not running keeps its values
-                    samples[k, s, j] = blocks[b, (L.B_VALUES + s) * W + i] if p >= 0 else values[s, v]
+                    samples[k, s, j] = blocks[b, BLOCK_ROW[s] * W + i] if p >= 0 else values[s, v]
                 if p >= 0:
                     write_truth(blocks[b], i, truth, v)
                 for s in range(truth.shape[0]):

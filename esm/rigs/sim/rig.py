@@ -72,6 +72,8 @@ class SimRig:
         self._loaded = np.zeros(0, dtype=bool)
         self._all_loaded = False
         self._telemetry_rows: dict[int, np.ndarray] = {}
+        #: the engine's programs with block rows (`pipeline.block_program`), by id, with the original
+        self._programs: dict[int, tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]] = {}
 
     @classmethod
     def from_profile(cls, source: Any) -> SimRig:
@@ -175,7 +177,11 @@ class SimRig:
         are raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
         if not self._all_loaded:
             self._check_gains(commands)
-        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = program
+        mapped = self._programs.get(id(program))
+        if mapped is None or mapped[0] is not program:
+            mapped = (program, pipeline.block_program(program))
+            self._programs[id(program)] = mapped
+        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = mapped[1]
         ticks = pipeline.run_ticks(
             self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),
