@@ -78,7 +78,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 20  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 21  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -226,10 +226,10 @@ def reset_lane(X: np.ndarray, rng: np.ndarray, i: int, prm: np.ndarray) -> None:
 
 
 @_jit_inline
-def _flags(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
+def _flags(X: np.ndarray, used: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
     """Scalar phase at the start of a tick: reset, armed/flying flags, cos/sin of the measured
     yaw of flying lanes."""
-    for i in range(nl):
+    for i in range(used):
         e = 0
         act = int(X[L.B_ACT * W + i])
         if act == RESET:
@@ -286,10 +286,10 @@ def _fan_geometry(X: np.ndarray, nl: int, dt_over_period: float, rc: float, rs: 
 
 
 @_jit_inline
-def _fan_speed(X: np.ndarray, nl: int, beam: float, speed: float) -> None:
+def _fan_speed(X: np.ndarray, used: int, beam: float, speed: float) -> None:
     """Scalar phase: wind speed at the vehicle, speed * exp(-dev^2 / (2 beam^2)) with dev the
     angle between the fan axis and the fan->vehicle bearing (row B_WMAG)."""
-    for i in range(nl):
+    for i in range(used):
         dn, de_ = X[(L.B_FAN + 1) * W + i], X[(L.B_FAN + 2) * W + i]
         if not (_same(dn, X[L.B_BEARING * W + i]) and _same(de_, X[(L.B_BEARING + 1) * W + i])):
             X[L.B_BEARING * W + i], X[(L.B_BEARING + 1) * W + i] = dn, de_
@@ -460,11 +460,11 @@ def _substep(X: np.ndarray, nl: int, h: float, alpha: float, kt: float, kq: floa
 
 
 @_jit_inline
-def _level(X: np.ndarray, nl: int) -> None:
+def _level(X: np.ndarray, used: int) -> None:
     """Scalar phase: lanes that landed in this substep keep their yaw and lose roll and pitch.
     A vehicle at rest feeds the same quaternion in substep after substep (or alternates between
     two), so the last two results are memoised (B_LEVELLED) and reused for an identical input."""
-    for i in range(nl):
+    for i in range(used):
         if X[L.S_LANDED * W + i] == 1.0:
             m = L.B_LEVELLED
             if not _same_q(X, i, m):
@@ -589,10 +589,10 @@ def _after_physics(X: np.ndarray, nl: int, dt: float, nsub: int, kt: float, t_ho
 
 
 @_jit_inline
-def _euler(X: np.ndarray, nl: int) -> None:
+def _euler(X: np.ndarray, used: int) -> None:
     """Scalar phase: the true roll, pitch, yaw of every lane (rows B_EULER), kept from the last
     tick when the quaternion has not changed (B_EULER_Q)."""
-    for i in range(nl):
+    for i in range(used):
         if _same_q(X, i, L.B_EULER_Q):
             continue
         qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
@@ -641,11 +641,11 @@ def _imu(X: np.ndarray, nl: int, dt: float, sig: float, acc_sigma: float) -> Non
 
 
 @_jit_inline
-def _sense(X: np.ndarray, nl: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
+def _sense(X: np.ndarray, used: int, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray) -> None:
     """Scalar phase after `_imu`: the 20 Hz rangefinder correction of the height filter, faults
     (camera dropout, link drop), the delayed 60 Hz camera and the regression velocities."""
     dt = prm[L.P_DT]
-    for i in range(nl):
+    for i in range(used):
         my, step = X[L.S_YAW * W + i], X[(L.B_YAW_STEP + 1) * W + i]
         if not (-math.pi < my <= math.pi and -math.pi < step <= math.pi):
             # beyond `_imu`'s one-turn wraps (both are exact when they land in range): redo
@@ -736,20 +736,22 @@ def _fitness(X: np.ndarray, nl: int, table: np.ndarray) -> None:
 
 @_jit_inline
 def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, table: np.ndarray,
-               alpha: float, a_t: float, b_t: float) -> None:
+               alpha: float, a_t: float, b_t: float, used: int) -> None:
     """One control tick (1/250 s) of the W lanes of block `X` (rng: (W,) uint64 streams; ev: (W,)
     int64 receives each lane's event bits of this tick): PID from the previous tick's estimates ->
-    mixer -> PWM clamp -> `substeps` rigid-body steps -> sensors and estimators -> fitness."""
+    mixer -> PWM clamp -> `substeps` rigid-body steps -> sensors and estimators -> fitness.
+    Lanes `used`.. are unused: the vector phases run all W lanes (it costs the same), the scalar
+    phases only the first `used`, so an unused lane's state goes stale (it is never read back)."""
     # lanes: W, read from the array so that LLVM does not unroll the lane loops fully (which would
     # leave them to the SLP vectoriser, off in numba) but vectorises them as loops
     nl = len(X) // L.N_BLOCK
     dt = prm[L.P_DT]
     nmot = int(prm[L.P_NMOT])
-    _flags(X, nl, rng, ev, prm)
+    _flags(X, used, rng, ev, prm)
     _draw_gauss(X, nl, rng)
     _fan_geometry(X, nl, dt / prm[L.P_FAN_PERIOD], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S], prm[L.P_FAN_AZ0],
                   0.5 * prm[L.P_FAN_SWEEP], prm[L.P_FAN_N], prm[L.P_FAN_E])
-    _fan_speed(X, nl, prm[L.P_FAN_BEAM], prm[L.P_FAN_SPEED])
+    _fan_speed(X, used, prm[L.P_FAN_BEAM], prm[L.P_FAN_SPEED])
     _wind(X, nl, a_t, b_t, prm[L.P_TURB_SIGMA])
     _controller(X, nl, dt, prm[L.P_PWM_MIN], prm[L.P_PWM_MAX], prm[L.P_WIDLE], prm[L.P_WMAX],
                 prm[L.P_DELTA_LIM], prm[L.P_ERR_ATT], prm[L.P_ERR_POS], prm[L.P_ERR_H],
@@ -765,14 +767,14 @@ def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, 
                  ixx, iyy, izz, m, prm[L.P_G], prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD],
                  prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
                  prm[L.P_H_REST])
-        _level(X, nl)
+        _level(X, used)
         if _any_taut(X, nl, prm[L.P_TETHER_DZ]):
             _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
     _after_physics(X, nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER], prm[L.P_I_IDLE],
                    nmot, prm[L.P_TETHER_DZ])
-    _euler(X, nl)
+    _euler(X, used)
     _imu(X, nl, dt, prm[L.P_IMU_SIGMA], prm[L.P_ACC_SIGMA])
-    _sense(X, nl, rng, ev, prm)
+    _sense(X, used, rng, ev, prm)
     _fitness(X, nl, table)
 
 
@@ -900,7 +902,7 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
             load_lane(X, rngb, i, state, rng, v, gains, motors, activity[v], setpoint, scoring[v])
         acc = np.zeros(W, np.int64)
         for _t in range(n_ticks):
-            tick_block(X, rngb, ev, params, fit_table, alpha, a_t, b_t)
+            tick_block(X, rngb, ev, params, fit_table, alpha, a_t, b_t, m)
             for i in range(W):
                 acc[i] |= ev[i]
         for i in range(m):

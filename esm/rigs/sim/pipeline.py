@@ -43,7 +43,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 20  # pipeline code revision 7
+LAYOUT_VERSION = 21  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -213,7 +213,7 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
             break
         nb = (n_live + W - 1) // W
         for b in range(nb):
-            tick_block(blocks[b], rngs[b], evs[b], params, fit_table, alpha, a_t, b_t)
+            tick_block(blocks[b], rngs[b], evs[b], params, fit_table, alpha, a_t, b_t, min(W, n_live - b * W))
             _engine_rows(blocks[b], nl, dt, slew[0], slew[1], slew[2], slew[3])
         stop = False
         left = False
