@@ -70,6 +70,22 @@ def test_compiled_pipeline_matches_the_python_engine(mission: str, stage: str | 
     assert np.array_equal(np.concatenate(slow_obs.h), np.concatenate(lock_obs.h))
 
 
+def test_compiled_pipeline_packs_vehicles_that_leave_at_different_times() -> None:
+    # nine vehicles: three lane blocks, the last part-used; random gains end early and at
+    # different times, so lanes empty and the last live ones move into the gaps
+    gains = np.vstack([HAND_TUNED, random_gains(np.random.default_rng(8), 4), HAND_TUNED * 0.95,
+                       random_gains(np.random.default_rng(9), 3)])
+    seeds = np.arange(30, 39)
+    slow = _engine("missions/ose.yaml", None, gains, seeds).run(compiled=False)
+    fast = _engine("missions/ose.yaml", None, gains, seeds).run(compiled=True)
+    assert len({r.attempts[0].end_s for r in slow}) > 4
+    for a, b in zip(slow, fast, strict=True):
+        assert a.entered == b.entered
+        assert a.events == b.events
+        assert [(x.outcome, x.reason, x.fitness, x.end_s, x.components) for x in a.attempts] == [
+            (x.outcome, x.reason, x.fitness, x.end_s, x.components) for x in b.attempts]
+
+
 _SIGNALS = ["h", "roll", "vn", "current", "t_state", "tether_length"]
 _UNITS = {"h": "m", "roll": "rad", "vn": "m/s", "current": "A", "t_state": "s", "tether_length": "m"}
 _SIMPLE = st.tuples(st.sampled_from(_SIGNALS[:5]), st.sampled_from(["", "abs", "rel"]),
