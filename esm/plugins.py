@@ -5,7 +5,8 @@ installed."""
 
 from __future__ import annotations
 
-from importlib.metadata import entry_points
+from functools import cache
+from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from esm.errors import EsmError, did_you_mean
@@ -14,13 +15,20 @@ RIGS = "esm.rigs"
 OPTIMISERS = "esm.optimisers"
 
 
+@cache
+def _entries(group: str) -> tuple[EntryPoint, ...]:
+    """The group's entry points, read once per process: scanning the installed distributions
+    costs ~3 ms, and an experiment restores its optimiser by name every generation."""
+    return tuple(entry_points(group=group))
+
+
 def available(group: str) -> list[str]:
-    return sorted(ep.name for ep in entry_points(group=group))
+    return sorted(ep.name for ep in _entries(group))
 
 
 def load_plugin(group: str, name: str) -> Any:
     """The object registered as `name` in `group` (imported on first use)."""
-    matches = [ep for ep in entry_points(group=group) if ep.name == name]
+    matches = [ep for ep in _entries(group) if ep.name == name]
     if not matches:
         installed = available(group)
         raise EsmError(f"no {group} plugin named '{name}'{did_you_mean(name, installed)}; "

@@ -17,22 +17,13 @@ from esm.rigs.sim import layout as L
 TWO_PI = 2.0 * math.pi
 
 
-def wrap_fast_py(a: float) -> float:
-    """`kernel.wrap_fast` in Python floats (the same IEEE operations)."""
-    while a > math.pi:
-        a -= TWO_PI
-    while a <= -math.pi:
-        a += TWO_PI
-    return a
-
-
 @given(st.one_of(st.floats(-40.0, 40.0), st.sampled_from(
     [math.pi, -math.pi, 3 * math.pi, -3 * math.pi, math.nextafter(math.pi, 4), math.nextafter(-math.pi, -4),
      TWO_PI, -TWO_PI, 0.0, -0.0])))
 def test_one_turn_wrap_equals_wrap_fast_whenever_it_lands_in_range(a: float) -> None:
     once = kernel._wrap_once(a)
     if -math.pi < once <= math.pi:
-        assert once == wrap_fast_py(a)
+        assert once == kernel.wrap_fast(a)
     if abs(a) < 2.5 * math.pi:
         assert -math.pi < once <= math.pi
 
@@ -88,9 +79,9 @@ def test_a_yaw_measurement_beyond_one_turn_is_wrapped_as_wrap_fast_does(hex_prof
     _imu_then_sense(X, rig.rng[:1].repeat(W), np.zeros(W, np.int64), prm)
     sigma, dt = prm[L.P_IMU_SIGMA], prm[L.P_DT]
     for i in range(W):
-        yaw = wrap_fast_py(true_yaw[i] + sigma * noise[i])
+        yaw = kernel.wrap_fast(true_yaw[i] + sigma * noise[i])
         assert X[L.S_YAW * W + i] == yaw == X[L.S_PREV_YAW * W + i]
-        assert X[L.S_R * W + i] == wrap_fast_py(yaw - prev[i]) / dt
+        assert X[L.S_R * W + i] == kernel.wrap_fast(yaw - prev[i]) / dt
 
 
 def test_a_vehicle_computes_the_same_in_every_lane_of_a_block(hex_profile):

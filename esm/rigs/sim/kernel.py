@@ -78,7 +78,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 21  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 22  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -891,7 +891,7 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
     """Advance every running vehicle `n_ticks` control ticks with constant commands; write the
     last tick's rig signals and truth, OR event bits into `events` (layouts: module docstring)."""
     live = np.flatnonzero(running)
-    X = np.empty(L.N_BLOCK * W)
+    X = np.zeros(L.N_BLOCK * W)  # scratch rows start as numbers: garbage could be subnormal (slow)
     rngb = np.empty(W, np.uint64)
     ev = np.zeros(W, np.int64)
     alpha, a_t, b_t = motor_lag(params)

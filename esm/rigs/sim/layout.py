@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 21
+LAYOUT_VERSION = 22
 
 MAX_MOTORS = 8
 

@@ -43,7 +43,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 21  # pipeline code revision 7
+LAYOUT_VERSION = 22  # pipeline code revision 7
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -331,7 +331,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
         raised[v] = 0
     n_live = len(live)
     nb = max((n_live + W - 1) // W, 1)
-    blocks = np.empty((nb, L.N_BLOCK * W))
+    blocks = np.zeros((nb, L.N_BLOCK * W))  # scratch rows start as numbers (garbage could be subnormal)
     rngs = np.empty((nb, W), np.uint64)
     evs = np.zeros((nb, W), np.int64)
     lane_v = np.full(nb * W, -1, np.int64)  # vehicle in each lane (block * W + lane), -1 unused
@@ -346,7 +346,7 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
         if p < n_live:
             lane_v[p] = v
             lane_of[v] = p
-    spare = np.empty((1, L.N_BLOCK * W))
+    spare = np.zeros((1, L.N_BLOCK * W))
     spare_rng = np.empty((1, W), np.uint64)
     for v in range(n):  # truth of every vehicle from its state, as `SimRig.advance` leaves it
         _load(spare, spare_rng, 0, v, state, rng, gains, motors, activity, scoring, values, target, attempt_start,
