@@ -18,7 +18,7 @@ import numpy as np
 
 from esm.control.gains import HAND_TUNED
 from esm.rigs.base import Activity, Commands
-from esm.rigs.sim import kernel
+from esm.rigs.sim import lanes
 from esm.rigs.sim.profile import load_profile
 from esm.rigs.sim.rig import SimRig
 from esm.signals import N_SIGNALS
@@ -35,11 +35,11 @@ def bench(batch: int, ticks: int, repeats: int, profile_path: str) -> dict[str, 
     sig = np.zeros((N_SIGNALS, batch))
     args = (rig.state, rig.rng, rig.gains, rig.params, rig.motors, rig.fitness_table,
             cmd.activity, cmd.setpoint, cmd.scoring, cmd.running)
-    kernel.step_batch(*args, 10, rig.rows, sig, rig.truth, rig.events)  # warm-up / compile
+    lanes.step_batch(*args, 10, rig.rows, sig, rig.truth, rig.events)  # warm-up / compile
     rates = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        kernel.step_batch(*args, ticks, rig.rows, sig, rig.truth, rig.events)
+        lanes.step_batch(*args, ticks, rig.rows, sig, rig.truth, rig.events)
         rates.append(batch * ticks / (time.perf_counter() - t0))
     return {"batch": batch, "ticks": ticks, "median_vehicle_steps_per_s": statistics.median(rates),
             "min": min(rates), "max": max(rates)}

@@ -2,19 +2,21 @@
 
 `params: (N_PARAMS,) float64` (SI units, radians) index `P_*`; `motors: (MAX_MOTORS, N_MCOLS)`
 rows are motors, columns `M_*`; per-vehicle `state: (N_STATE, N) float64` rows `S_*`;
-`truth: (N_TRUTH, N)` rows `T_*`. Events are bits `EV_*` in `events: (N,) int64`.
+`truth: (N_TRUTH, N)` rows `T_*`. Events are bits `EV_*` in `events: (N,) int64`. The kernel's
+lane blocks `(N_BLOCK * LANES,)` hold the `S_*` rows, then the `B_*` rows (inputs, scratch,
+memos and the pipeline's engine rows), row r of lane i at r * LANES + i.
 
 The kernel reads these integers as compile-time constants. numba's on-disk cache is keyed on each
 jitted function's own source file (not on what it calls or reads), so `kernel.py` and
-`pipeline.py` carry `LAYOUT_VERSION` and both must be bumped when this file or the kernel changes
-(a test checks the three agree).
+`lanes.py` and `pipeline.py` carry `LAYOUT_VERSION` and all must be bumped when this file or the
+kernel changes (a test checks that they agree).
 """
 
 from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 22
+LAYOUT_VERSION = 23
 
 MAX_MOTORS = 8
 
@@ -94,7 +96,7 @@ B_WMAG = B_FAN + 5  # scratch: fan wind speed at the vehicle [m/s]
 B_EULER = B_WMAG + 1  # scratch: true roll, pitch, yaw [rad]
 B_YAW_STEP = B_EULER + 3  # scratch: the previous measured yaw, and the wrapped step to this one [rad]
 # memos of libm-bound results for unchanged inputs (a vehicle at rest repeats them every tick);
-# `kernel.load_lane` fills them with nan, which equals nothing
+# `lanes.load_lane` fills them with nan, which equals nothing
 B_EULER_Q = B_YAW_STEP + 2  # the quaternion w, x, y, z that B_EULER was computed from
 B_BEARING = B_EULER_Q + 4  # fan offset n, e [m] and the bearing atan2(e, n) [rad] computed from it
 B_LEVELLED = B_BEARING + 3  # two entries of `_level`: quaternion in (4), levelled w, z out (2)

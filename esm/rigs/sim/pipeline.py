@@ -27,23 +27,14 @@ from esm.jit import hot
 from esm.mission.guardvm import holds, holds_fast, screen_passes
 from esm.mission.program import Op
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.kernel import (
-    SIGNAL_NAMES,
-    SIGNAL_STATE,
-    W,
-    copy_lane,
-    load_lane,
-    motor_lag,
-    store_lane,
-    tick_block,
-    write_truth,
-)
+from esm.rigs.sim.kernel import W, tick_block
+from esm.rigs.sim.lanes import SIGNAL_NAMES, SIGNAL_STATE, copy_lane, load_lane, motor_lag, store_lane, write_truth
 from esm.signals import INDEX, N_SIGNALS
 
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
-#: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel.LAYOUT_VERSION) so a layout or
+#: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel's, lanes') so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 22  # pipeline code revision 7
+LAYOUT_VERSION = 23  # pipeline code revision 8 (lane blocks)
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -168,7 +159,7 @@ def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: in
 def _load(blocks: np.ndarray, rngs: np.ndarray, p: int, v: int, state: np.ndarray, rng: np.ndarray,
           gains: np.ndarray, motors: np.ndarray, activity: np.ndarray, scoring: np.ndarray, values: np.ndarray,
           target: np.ndarray, attempt_start: np.ndarray, vticks: np.ndarray) -> None:
-    """Lane p (block p // W) := vehicle v: kernel rows (`kernel.load_lane`) and engine rows."""
+    """Lane p (block p // W) := vehicle v: kernel rows (`lanes.load_lane`) and engine rows."""
     X, i = blocks[p // W], p % W
     load_lane(X, rngs[p // W], i, state, rng, v, gains, motors, activity[v], values[_NSP:_NSP + 4], scoring[v])
     for s in range(N_SIGNALS):

@@ -24,12 +24,12 @@ import numpy as np
 
 from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, fitness_table
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent
-from esm.rigs.sim import kernel, pipeline
+from esm.rigs.sim import lanes, pipeline
 from esm.rigs.sim import layout as L
 from esm.rigs.sim.profile import SimProfile, profile_from_source
 from esm.signals import INDEX, N_SIGNALS, RIG_SIGNALS
 
-_KERNEL_ORDER = kernel.SIGNAL_NAMES
+_KERNEL_ORDER = lanes.SIGNAL_NAMES
 _EVENT_DETAIL = {
     "tracking_lost": "camera lost the tracking LED",
     "link_lost": "serial link dropped",
@@ -134,7 +134,7 @@ class SimRig:
         self._all_loaded = bool(self._loaded.all())
 
     def reset(self, vehicles: np.ndarray) -> None:
-        kernel.reset_batch(self.state, self.rng, self.params,
+        lanes.reset_batch(self.state, self.rng, self.params,
                            np.asarray(vehicles, dtype=np.int64).reshape(-1))
 
     def step(self, commands: Commands, signals: np.ndarray, dt_s: float) -> list[RigEvent]:
@@ -151,7 +151,7 @@ class SimRig:
         if not self._all_loaded:
             self._check_gains(commands)
         self.events[:] = 0
-        kernel.step_batch(
+        lanes.step_batch(
             self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table,
             np.asarray(commands.activity, dtype=np.int64),
             np.ascontiguousarray(commands.setpoint, dtype=np.float64),
