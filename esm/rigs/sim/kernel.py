@@ -79,7 +79,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 23  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 24  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -735,44 +735,64 @@ def _fitness(X: np.ndarray, nl: int, table: np.ndarray) -> None:
 
 
 @_jit_inline
-def tick_block(X: np.ndarray, rng: np.ndarray, ev: np.ndarray, prm: np.ndarray, table: np.ndarray,
-               alpha: float, a_t: float, b_t: float, used: int) -> None:
-    """One control tick (1/250 s) of the W lanes of block `X` (rng: (W,) uint64 streams; ev: (W,)
-    int64 receives each lane's event bits of this tick): PID from the previous tick's estimates ->
-    mixer -> PWM clamp -> `substeps` rigid-body steps -> sensors and estimators -> fitness.
-    Lanes `used`.. are unused: the vector phases run all W lanes (it costs the same), the scalar
-    phases only the first `used`, so an unused lane's state goes stale (it is never read back)."""
+def tick_blocks(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, n_live: int, prm: np.ndarray,
+                table: np.ndarray, alpha: float, a_t: float, b_t: float) -> None:
+    """One control tick (1/250 s) of the first `n_live` lanes of `blocks: (B, N_BLOCK * W)` (rngs:
+    (B, W) uint64 streams; evs: (B, W) int64 receive each lane's event bits of this tick): PID
+    from the previous tick's estimates -> mixer -> PWM clamp -> `substeps` rigid-body steps ->
+    sensors and estimators -> fitness. Each phase runs over every block before the next phase
+    starts: the blocks are independent, so the CPU overlaps one block's phase with the next
+    block's (one block of four lanes is a single, latency-bound vector iteration). In the last
+    block, lanes beyond `n_live` are unused: the vector phases run them too (it costs the same),
+    the scalar phases do not, so their state goes stale (it is never read back)."""
+    nb = (n_live + W - 1) // W
     # lanes: W, read from the array so that LLVM does not unroll the lane loops fully (which would
     # leave them to the SLP vectoriser, off in numba) but vectorises them as loops
-    nl = len(X) // L.N_BLOCK
+    nl = blocks.shape[1] // L.N_BLOCK
     dt = prm[L.P_DT]
     nmot = int(prm[L.P_NMOT])
-    _flags(X, used, rng, ev, prm)
-    _draw_gauss(X, nl, rng)
-    _fan_geometry(X, nl, dt / prm[L.P_FAN_PERIOD], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S], prm[L.P_FAN_AZ0],
-                  0.5 * prm[L.P_FAN_SWEEP], prm[L.P_FAN_N], prm[L.P_FAN_E])
-    _fan_speed(X, used, prm[L.P_FAN_BEAM], prm[L.P_FAN_SPEED])
-    _wind(X, nl, a_t, b_t, prm[L.P_TURB_SIGMA])
-    _controller(X, nl, dt, prm[L.P_PWM_MIN], prm[L.P_PWM_MAX], prm[L.P_WIDLE], prm[L.P_WMAX],
-                prm[L.P_DELTA_LIM], prm[L.P_ERR_ATT], prm[L.P_ERR_POS], prm[L.P_ERR_H],
-                prm[L.P_TILT_SP], prm[L.P_PWM_TRIM], nmot)
+    for b in range(nb):
+        _flags(blocks[b], min(W, n_live - b * W), rngs[b], evs[b], prm)
+    for b in range(nb):
+        _draw_gauss(blocks[b], nl, rngs[b])
+    for b in range(nb):
+        _fan_geometry(blocks[b], nl, dt / prm[L.P_FAN_PERIOD], prm[L.P_FAN_ROT_C], prm[L.P_FAN_ROT_S],
+                      prm[L.P_FAN_AZ0], 0.5 * prm[L.P_FAN_SWEEP], prm[L.P_FAN_N], prm[L.P_FAN_E])
+    for b in range(nb):
+        _fan_speed(blocks[b], min(W, n_live - b * W), prm[L.P_FAN_BEAM], prm[L.P_FAN_SPEED])
+    for b in range(nb):
+        _wind(blocks[b], nl, a_t, b_t, prm[L.P_TURB_SIGMA])
+    for b in range(nb):
+        _controller(blocks[b], nl, dt, prm[L.P_PWM_MIN], prm[L.P_PWM_MAX], prm[L.P_WIDLE], prm[L.P_WMAX],
+                    prm[L.P_DELTA_LIM], prm[L.P_ERR_ATT], prm[L.P_ERR_POS], prm[L.P_ERR_H],
+                    prm[L.P_TILT_SP], prm[L.P_PWM_TRIM], nmot)
     m, ixx, iyy, izz = prm[L.P_MASS], prm[L.P_IXX], prm[L.P_IYY], prm[L.P_IZZ]
     nsub = int(prm[L.P_NSUB])
     h = dt / nsub
-    for i in range(nl):
-        X[L.B_VD0 * W + i] = X[L.S_VD * W + i]
-        X[L.B_TENSION * W + i] = 0.0
+    for b in range(nb):
+        X = blocks[b]
+        for i in range(nl):
+            X[L.B_VD0 * W + i] = X[L.S_VD * W + i]
+            X[L.B_TENSION * W + i] = 0.0
     for _sub in range(nsub):
-        _substep(X, nl, h, alpha, prm[L.P_KT], prm[L.P_KQ], 1.0 / m, 1.0 / ixx, 1.0 / iyy, 1.0 / izz,
-                 ixx, iyy, izz, m, prm[L.P_G], prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD],
-                 prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
-                 prm[L.P_H_REST])
-        _level(X, used)
-        if _any_taut(X, nl, prm[L.P_TETHER_DZ]):
-            _tether(X, nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
-    _after_physics(X, nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER], prm[L.P_I_IDLE],
-                   nmot, prm[L.P_TETHER_DZ])
-    _euler(X, used)
-    _imu(X, nl, dt, prm[L.P_IMU_SIGMA], prm[L.P_ACC_SIGMA])
-    _sense(X, used, rng, ev, prm)
-    _fitness(X, nl, table)
+        for b in range(nb):
+            _substep(blocks[b], nl, h, alpha, prm[L.P_KT], prm[L.P_KQ], 1.0 / m, 1.0 / ixx, 1.0 / iyy,
+                     1.0 / izz, ixx, iyy, izz, m, prm[L.P_G], prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD],
+                     prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
+                     prm[L.P_H_REST])
+        for b in range(nb):
+            _level(blocks[b], min(W, n_live - b * W))
+        for b in range(nb):
+            if _any_taut(blocks[b], nl, prm[L.P_TETHER_DZ]):
+                _tether(blocks[b], nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
+    for b in range(nb):
+        _after_physics(blocks[b], nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER],
+                       prm[L.P_I_IDLE], nmot, prm[L.P_TETHER_DZ])
+    for b in range(nb):
+        _euler(blocks[b], min(W, n_live - b * W))
+    for b in range(nb):
+        _imu(blocks[b], nl, dt, prm[L.P_IMU_SIGMA], prm[L.P_ACC_SIGMA])
+    for b in range(nb):
+        _sense(blocks[b], min(W, n_live - b * W), rngs[b], evs[b], prm)
+    for b in range(nb):
+        _fitness(blocks[b], nl, table)

@@ -4,7 +4,7 @@
 N)`, `rng: (N,)`) and lane i of a block (`esm.rigs.sim.kernel`); `copy_lane` moves a lane between
 blocks; `write_signals` / `write_truth` publish a lane's outputs into the rig's `signals` and
 `truth` columns. `step_batch` (used by `SimRig.step` / `advance`: constant commands for n ticks)
-and `reset_batch` pack the running vehicles four at a time, step them with `kernel.tick_block`
+and `reset_batch` pack the running vehicles four at a time, step them with `kernel.tick_blocks`
 and write them back; the compiled mission pipeline (`esm.rigs.sim.pipeline`) keeps its blocks
 across ticks instead. Array layouts: `esm.rigs.sim.kernel`'s docstring.
 """
@@ -18,11 +18,11 @@ import numpy as np
 
 from esm.jit import hot
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.kernel import W, reset_lane, tick_block
+from esm.rigs.sim.kernel import W, reset_lane, tick_blocks
 
 # numba caches on disk keyed on this file only: keep equal to layout.LAYOUT_VERSION (and bump
 # it with kernel.LAYOUT_VERSION: the kernel's tick is compiled into `step_batch`)
-LAYOUT_VERSION = 23
+LAYOUT_VERSION = 24
 
 _jit_nrt = numba.njit(cache=True, fastmath=False, error_model="numpy")
 _jit = hot(fastmath=False, error_model="numpy")
@@ -133,6 +133,17 @@ def write_truth(X: np.ndarray, i: int, truth: np.ndarray, v: int) -> None:
         truth[L.T_PWM + m, v] = X[(L.S_PWM + m) * W + i]
 
 
+@_jit
+def _ticks(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, n_live: int, params: np.ndarray,
+           fit_table: np.ndarray, alpha: float, a_t: float, b_t: float, n_ticks: int, acc: np.ndarray) -> None:
+    """`n_ticks` of `kernel.tick_blocks`, OR-ing each lane's events into `acc: (B * W,)`; without
+    reference counting (a block view per phase would otherwise cost two atomic operations)."""
+    for _t in range(n_ticks):
+        tick_blocks(blocks, rngs, evs, n_live, params, fit_table, alpha, a_t, b_t)
+        for p in range(n_live):
+            acc[p] |= evs[p // W, p % W]
+
+
 @_jit_nrt
 def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.ndarray,
                motors: np.ndarray, fit_table: np.ndarray, activity: np.ndarray,
@@ -142,26 +153,27 @@ def step_batch(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np
     """Advance every running vehicle `n_ticks` control ticks with constant commands; write the
     last tick's rig signals and truth, OR event bits into `events` (layouts: module docstring)."""
     live = np.flatnonzero(running)
-    X = np.zeros(L.N_BLOCK * W)  # scratch rows start as numbers: garbage could be subnormal (slow)
-    rngb = np.empty(W, np.uint64)
-    ev = np.zeros(W, np.int64)
+    n_live = len(live)
+    if n_live == 0:
+        return
+    nb = (n_live + W - 1) // W
+    blocks = np.zeros((nb, L.N_BLOCK * W))  # scratch rows start as numbers (garbage could be subnormal)
+    rngs = np.empty((nb, W), np.uint64)
+    evs = np.zeros((nb, W), np.int64)
     alpha, a_t, b_t = motor_lag(params)
-    for b0 in range(0, len(live), W):
-        m = min(W, len(live) - b0)
-        for i in range(W):  # unused lanes fly a copy of the block's first vehicle
-            v = live[b0 + i] if i < m else live[b0]
-            load_lane(X, rngb, i, state, rng, v, gains, motors, activity[v], setpoint, scoring[v])
-        acc = np.zeros(W, np.int64)
-        for _t in range(n_ticks):
-            tick_block(X, rngb, ev, params, fit_table, alpha, a_t, b_t, m)
-            for i in range(W):
-                acc[i] |= ev[i]
-        for i in range(m):
-            v = live[b0 + i]
-            store_lane(X, rngb, i, state, rng, v)
-            events[v] |= acc[i]
-            write_signals(X, i, rows, signals, v)
-            write_truth(X, i, truth, v)
+    for p in range(nb * W):  # unused lanes start as a copy of their block's first vehicle
+        v = live[p] if p < n_live else live[(p // W) * W]
+        load_lane(blocks[p // W], rngs[p // W], p % W, state, rng, v, gains, motors, activity[v], setpoint,
+                  scoring[v])
+    acc = np.zeros(nb * W, np.int64)
+    _ticks(blocks, rngs, evs, n_live, params, fit_table, alpha, a_t, b_t, n_ticks, acc)
+    for p in range(n_live):
+        v = live[p]
+        X, i = blocks[p // W], p % W
+        store_lane(X, rngs[p // W], i, state, rng, v)
+        events[v] |= acc[p]
+        write_signals(X, i, rows, signals, v)
+        write_truth(X, i, truth, v)
 
 
 @_jit_nrt

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 23
+LAYOUT_VERSION = 24
 
 MAX_MOTORS = 8
 

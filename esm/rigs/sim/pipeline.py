@@ -27,14 +27,14 @@ from esm.jit import hot
 from esm.mission.guardvm import holds, holds_fast, screen_passes
 from esm.mission.program import Op
 from esm.rigs.sim import layout as L
-from esm.rigs.sim.kernel import W, tick_block
+from esm.rigs.sim.kernel import W, tick_blocks
 from esm.rigs.sim.lanes import SIGNAL_NAMES, SIGNAL_STATE, copy_lane, load_lane, motor_lag, store_lane, write_truth
 from esm.signals import INDEX, N_SIGNALS
 
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel's, lanes') so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 23  # pipeline code revision 8 (lane blocks)
+LAYOUT_VERSION = 24  # pipeline code revision 8 (lane blocks)
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
@@ -198,13 +198,13 @@ def _fly(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, grid: np.ndarray
     done (lockstep) or the most any vehicle that left did."""
     done = 0
     k = 0
-    nl = blocks.shape[1] // L.N_BLOCK  # = W, read from the array (see `kernel.tick_block`)
+    nl = blocks.shape[1] // L.N_BLOCK  # = W, read from the array (see `kernel.tick_blocks`)
     while n_live > 0:
         if lockstep and k >= lock_ticks:
             break
         nb = (n_live + W - 1) // W
+        tick_blocks(blocks, rngs, evs, n_live, params, fit_table, alpha, a_t, b_t)
         for b in range(nb):
-            tick_block(blocks[b], rngs[b], evs[b], params, fit_table, alpha, a_t, b_t, min(W, n_live - b * W))
             _engine_rows(blocks[b], nl, dt, slew[0], slew[1], slew[2], slew[3])
         stop = False
         left = False
