@@ -47,6 +47,11 @@ class ExperimentTelemetry:
     def __init__(self, stream: rr.RecordingStream, policy: LogPolicy, **sink_options: Any):
         self.stream = stream
         self.policy = policy
+        if policy.mode is LogMode.BEST:
+            # one re-flown vehicle at a time, simulated ~1000x faster than real time: buffer a whole
+            # 60 s flight (~10 MB) rather than sending every 5 s of it, which cost a quarter of the
+            # telemetry's time; the 0.5 s wall-clock flush still keeps a live viewer current
+            sink_options = {"flush_s": 60.0, **sink_options}
         self.sink = RerunSink(stream, [], **sink_options)
         self.offset_s = 0.0
         self.replayed = 0  # best flights re-flown
