@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from esm import jit
-from esm.rigs.sim import kernel, pipeline
+from esm.rigs.sim import kernel, pipeline, rigid_body
 
 
 def test_the_installed_numba_compiles_hot_functions_without_reference_counting() -> None:
     # a silent fallback would cost ~20 % of the sim tick: notice it here, not in a benchmark
     assert jit._NO_RC == {"_nrt": False}
-    for fn in (kernel.tick_blocks, kernel._substep, pipeline._fly, pipeline._engine_rows, pipeline._first_holding):
+    for fn in (kernel.tick_blocks, rigid_body.substep, pipeline._fly, pipeline._engine_rows, pipeline._first_holding):
         assert fn.targetoptions.get("_nrt") is False
 
 

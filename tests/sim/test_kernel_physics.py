@@ -6,8 +6,8 @@ from conftest import commands, make_rig, signals
 
 from esm.control.gains import HAND_TUNED
 from esm.rigs.base import Activity
-from esm.rigs.sim import kernel
 from esm.rigs.sim import layout as L
+from esm.rigs.sim import rigid_body
 from esm.signals import INDEX
 
 
@@ -39,14 +39,14 @@ def test_hover_thrust_balances_weight_near_mid_pwm(calm_profile):
 
 def test_ground_effect_ratio_matches_the_equation_within_the_cap():
     r, cap = 0.127, 1.5
-    assert kernel.ground_effect(r, r, cap) == pytest.approx(16.0 / 15.0, rel=1e-12)
-    assert kernel.ground_effect(r, 2 * r, cap) == pytest.approx(1 / (1 - 1 / 64), rel=1e-12)
-    assert kernel.ground_effect(r, 0.01, cap) == cap
-    assert kernel.ground_effect(r, 0.0, cap) == cap
+    assert rigid_body.ground_effect(r, r, cap) == pytest.approx(16.0 / 15.0, rel=1e-12)
+    assert rigid_body.ground_effect(r, 2 * r, cap) == pytest.approx(1 / (1 - 1 / 64), rel=1e-12)
+    assert rigid_body.ground_effect(r, 0.01, cap) == cap
+    assert rigid_body.ground_effect(r, 0.0, cap) == cap
     z_cap = r / (4 * np.sqrt(1 - 1 / cap))
-    assert kernel.ground_effect(r, z_cap * 1.0001, cap) == pytest.approx(cap, rel=1e-3)
+    assert rigid_body.ground_effect(r, z_cap * 1.0001, cap) == pytest.approx(cap, rel=1e-3)
     zs = np.linspace(0.01, 1.0, 500)
-    ge = np.array([kernel.ground_effect(r, z, cap) for z in zs])
+    ge = np.array([rigid_body.ground_effect(r, z, cap) for z in zs])
     assert np.all(np.diff(ge) <= 1e-15) and np.all(ge >= 1.0) and np.all(ge <= cap)
 
 

@@ -149,8 +149,9 @@ def test_pid_and_pwm_every_tick_match_rig_telemetry_at_chunk_ends(flight) -> Non
 
 
 def test_layout_versions_agree() -> None:
-    """numba caches each jitted file on its own source: a layout change must touch all four."""
-    from esm.rigs.sim import kernel, lanes, layout, pipeline
+    """numba caches each jitted file on its own source: a layout change must touch all five."""
+    from esm.rigs.sim import kernel, lanes, layout, pipeline, rigid_body
 
-    assert kernel.LAYOUT_VERSION == lanes.LAYOUT_VERSION == layout.LAYOUT_VERSION == pipeline.LAYOUT_VERSION
+    assert (kernel.LAYOUT_VERSION == lanes.LAYOUT_VERSION == layout.LAYOUT_VERSION == pipeline.LAYOUT_VERSION
+            == rigid_body.LAYOUT_VERSION)
     assert len(layout.TRUTH_NAMES) == layout.N_TRUTH

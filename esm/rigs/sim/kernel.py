@@ -36,7 +36,8 @@ semi-implicit Euler, floor contact, tether constraint) -> sensors and estimators
 fitness (while scoring). A vehicle only touches its own lane and its own RNG, so its trajectory
 is bit-identical alone or in any batch (fastmath off).
 
-Model choices (documented here, numbers in the rig profile)
+Model choices (documented here, numbers in the rig profile; the rigid-body phases are in
+`esm.rigs.sim.rigid_body`)
 - Motors: u in [pwm_min, pwm_max] maps linearly to a commanded speed in [omega_idle, omega_max]
   (0 when disarmed); first-order lag; T = k_T w^2 * GE(z), Q = k_Q w^2 (reaction yaw torque).
 - Ground effect: T/T_inf = 1 / (1 - (R / 4z)^2) with z the rotor-plane height, capped at
@@ -76,10 +77,11 @@ import numpy as np
 from esm.fitness.appendix_a import components
 from esm.jit import hot
 from esm.rigs.sim import layout as L
+from esm.rigs.sim.rigid_body import after_physics, any_taut, level, same, same_q, substep, tether
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 24  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 26  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES
@@ -154,31 +156,6 @@ def _pid(e: float, de: float, integ: float, kp: float, ki: float, kd: float,
     if ki > 0.0:
         integ = _clamp(integ, lim / ki)
     return o, integ, sat
-
-
-@_jit_inline
-def _same(a: float, b: float) -> bool:
-    """a and b are the same float: equal and of the same sign (so 0.0 and -0.0 differ; nan
-    equals nothing)."""
-    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
-
-
-@_jit_inline
-def _same_q(X: np.ndarray, i: int, row: int) -> bool:
-    """Lane i's quaternion (S_QW..S_QZ) is the one stored at rows row..row+3."""
-    return (_same(X[L.S_QW * W + i], X[row * W + i]) and _same(X[L.S_QX * W + i], X[(row + 1) * W + i])
-            and _same(X[L.S_QY * W + i], X[(row + 2) * W + i]) and _same(X[L.S_QZ * W + i], X[(row + 3) * W + i]))
-
-
-@_jit
-def ground_effect(rotor_r: float, z: float, cap: float) -> float:
-    """T/T_inf = 1/(1 - (R/4z)^2), capped at `cap` (and = cap for z <= R/4)."""
-    z2 = z * z
-    d = z2 - 0.0625 * rotor_r * rotor_r  # z^2 - (R/4)^2: 1/(1 - (R/4z)^2) = z^2 / d
-    if z <= 0.0 or d <= 0.0:
-        return cap
-    ge = z2 / d
-    return cap if ge >= cap else ge
 
 
 @_jit_inline
@@ -291,7 +268,7 @@ def _fan_speed(X: np.ndarray, used: int, beam: float, speed: float) -> None:
     angle between the fan axis and the fan->vehicle bearing (row B_WMAG)."""
     for i in range(used):
         dn, de_ = X[(L.B_FAN + 1) * W + i], X[(L.B_FAN + 2) * W + i]
-        if not (_same(dn, X[L.B_BEARING * W + i]) and _same(de_, X[(L.B_BEARING + 1) * W + i])):
+        if not (same(dn, X[L.B_BEARING * W + i]) and same(de_, X[(L.B_BEARING + 1) * W + i])):
             X[L.B_BEARING * W + i], X[(L.B_BEARING + 1) * W + i] = dn, de_
             X[(L.B_BEARING + 2) * W + i] = math.atan2(de_, dn)  # kept while the vehicle rests
         bearing = X[(L.B_BEARING + 2) * W + i]
@@ -381,219 +358,11 @@ def _controller(X: np.ndarray, nl: int, dt: float, lo: float, hi: float, widle: 
 
 
 @_jit_inline
-def _substep(X: np.ndarray, nl: int, h: float, alpha: float, kt: float, kq: float, inv_m: float,
-             inv_ixx: float, inv_iyy: float, inv_izz: float, ixx: float, iyy: float, izz: float,
-             m: float, grav: float, c_lin: float, c_quad: float, c_rot: float, rotor_r: float,
-             rotor_dz: float, ge_cap: float, h_rest: float) -> None:
-    """Vector phase: one rigid-body substep of every lane (motor lag, ground effect, drag on
-    airspeed, semi-implicit Euler, quaternion, floor contact). Lanes that land get S_LANDED = 1
-    and need `_level` (their attitude is levelled there: it takes libm calls)."""
-    for i in range(nl):
-        pn, pe, pd = X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i]
-        vn, ve, vd = X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i]
-        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-        wx, wy, wz = X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i]
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        # ground effect (see `ground_effect`), written out so the loop stays straight-line
-        z = -pd + rotor_dz
-        z2 = z * z
-        d = z2 - 0.0625 * rotor_r * rotor_r
-        ge = z2 / d
-        if z <= 0.0 or d <= 0.0 or ge >= ge_cap:
-            ge = ge_cap
-        thrust, tx, ty, tz = 0.0, 0.0, 0.0, 0.0
-        for k in range(L.MAX_MOTORS):
-            mo = (L.B_MOT + k * L.N_MCOLS) * W + i
-            w = X[(L.S_OMEGA + k) * W + i]
-            w += (X[(L.B_WCMD + k) * W + i] - w) * alpha
-            X[(L.S_OMEGA + k) * W + i] = w
-            w2 = w * w
-            tk = kt * w2 * ge
-            thrust += tk
-            tx -= X[mo + L.M_Y * W] * tk
-            ty += X[mo + L.M_X * W] * tk
-            tz -= X[mo + L.M_SPIN * W] * kq * w2
-        pn0, pe0 = pn, pe
-        rvn = vn - X[L.B_WIND * W + i]
-        rve = ve - X[(L.B_WIND + 1) * W + i]
-        rvd = vd - X[(L.B_WIND + 2) * W + i]
-        c = c_lin + c_quad * math.sqrt(rvn * rvn + rve * rve + rvd * rvd)
-        vn += h * (-thrust * r02 - c * rvn) * inv_m
-        ve += h * (-thrust * r12 - c * rve) * inv_m
-        vd += h * ((-thrust * r22 - c * rvd) * inv_m + grav)
-        pn += h * vn
-        pe += h * ve
-        pd += h * vd
-        dwx = (tx - (izz - iyy) * wy * wz - c_rot * wx) * inv_ixx
-        dwy = (ty - (ixx - izz) * wz * wx - c_rot * wy) * inv_iyy
-        dwz = (tz - (iyy - ixx) * wx * wy - c_rot * wz) * inv_izz
-        wx += h * dwx
-        wy += h * dwy
-        wz += h * dwz
-        hw = 0.5 * h
-        nqw = qw + hw * (-qx * wx - qy * wy - qz * wz)
-        nqx = qx + hw * (qw * wx + qy * wz - qz * wy)
-        nqy = qy + hw * (qw * wy - qx * wz + qz * wx)
-        nqz = qz + hw * (qw * wz + qx * wy - qy * wx)
-        # renormalise with one Newton step of 1/sqrt(n2) from 1: error O((n2 - 1)^2), and
-        # n2 - 1 = O((h |w|)^2) after one step, so |q| stays 1 to ~1e-12 at any flyable rate
-        inv = 1.5 - 0.5 * (nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
-        qw, qx, qy, qz = nqw * inv, nqx * inv, nqy * inv, nqz * inv
-        # floor contact: a landed vehicle rests (no sliding, no motion); `_level` levels it
-        landed = 0.0
-        if pd > -h_rest:
-            pd = -h_rest
-            vd = 0.0 if vd > 0.0 else vd
-            if thrust * (1.0 - 2.0 * (qx * qx + qy * qy)) < m * grav:
-                landed = 1.0
-        if landed == 1.0:
-            pn, pe = pn0, pe0
-            vn, ve, vd, wx, wy, wz = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i] = pn, pe, pd
-        X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i] = vn, ve, vd
-        X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i] = qw, qx, qy, qz
-        X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i] = wx, wy, wz
-        X[L.S_LANDED * W + i] = landed
-        X[L.S_THRUST * W + i] = thrust
-
-
-@_jit_inline
-def _level(X: np.ndarray, used: int) -> None:
-    """Scalar phase: lanes that landed in this substep keep their yaw and lose roll and pitch.
-    A vehicle at rest feeds the same quaternion in substep after substep (or alternates between
-    two), so the last two results are memoised (B_LEVELLED) and reused for an identical input."""
-    for i in range(used):
-        if X[L.S_LANDED * W + i] == 1.0:
-            m = L.B_LEVELLED
-            if not _same_q(X, i, m):
-                if _same_q(X, i, m + 6):  # the older entry: swap the two
-                    for k in range(6):
-                        a, b = X[(m + k) * W + i], X[(m + 6 + k) * W + i]
-                        X[(m + k) * W + i], X[(m + 6 + k) * W + i] = b, a
-                else:
-                    qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-                    yaw_c = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
-                    for k in range(6):
-                        X[(m + 6 + k) * W + i] = X[(m + k) * W + i]
-                    X[m * W + i], X[(m + 1) * W + i], X[(m + 2) * W + i], X[(m + 3) * W + i] = qw, qx, qy, qz
-                    X[(m + 4) * W + i], X[(m + 5) * W + i] = math.cos(0.5 * yaw_c), math.sin(0.5 * yaw_c)
-            X[L.S_QW * W + i], X[L.S_QX * W + i] = X[(m + 4) * W + i], 0.0
-            X[L.S_QY * W + i], X[L.S_QZ * W + i] = 0.0, X[(m + 5) * W + i]
-
-
-@_jit_inline
-def _any_taut(X: np.ndarray, nl: int, td: float) -> bool:
-    """Vector phase: whether any lane's tether attachment is beyond the tether length (the test
-    `_tether` makes), so that the common all-slack substep skips the constraint altogether."""
-    taut = 0
-    for i in range(nl):
-        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-        an = X[L.S_PN * W + i] + td * (2.0 * (qx * qz + qw * qy))
-        ae = X[L.S_PE * W + i] + td * (2.0 * (qy * qz - qw * qx))
-        ad = X[L.S_PD * W + i] + td * (1.0 - 2.0 * (qx * qx + qy * qy))
-        tl = X[L.S_TETHER_L * W + i]
-        taut |= an * an + ae * ae + ad * ad > tl * tl
-    return taut != 0
-
-
-@_jit_inline
-def _tether(X: np.ndarray, nl: int, td: float, h: float, m: float, ixx: float, iyy: float,
-            izz: float) -> None:
-    """Vector phase: the inextensible tether of every lane (module docstring); adds the impulse
-    rate to B_TENSION."""
-    for i in range(nl):
-        pn, pe, pd = X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i]
-        vn, ve, vd = X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i]
-        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-        wx, wy, wz = X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i]
-        tl = X[L.S_TETHER_L * W + i]
-        tension = X[L.B_TENSION * W + i]
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        ran, rae, rad = td * r02, td * r12, td * r22
-        an, ae, ad = pn + ran, pe + rae, pd + rad
-        dist2 = an * an + ae * ae + ad * ad
-        if dist2 > tl * tl:
-            dist = math.sqrt(dist2)
-            nn, ne, nd = an / dist, ae / dist, ad / dist
-            ex_ = dist - tl
-            pn -= ex_ * nn
-            pe -= ex_ * ne
-            pd -= ex_ * nd
-            r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-            r01 = 2.0 * (qx * qy - qw * qz)
-            r10 = 2.0 * (qx * qy + qw * qz)
-            r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-            r20 = 2.0 * (qx * qz - qw * qy)
-            r21 = 2.0 * (qy * qz + qw * qx)
-            own = r00 * wx + r01 * wy + r02 * wz
-            owe = r10 * wx + r11 * wy + r12 * wz
-            owd = r20 * wx + r21 * wy + r22 * wz
-            van = vn + owe * rad - owd * rae
-            vae = ve + owd * ran - own * rad
-            vad = vd + own * rae - owe * ran
-            vr = van * nn + vae * ne + vad * nd
-            if vr > 0.0:
-                cn = rae * nd - rad * ne
-                ce = rad * nn - ran * nd
-                cd = ran * ne - rae * nn
-                cbx = r00 * cn + r10 * ce + r20 * cd
-                cby = r01 * cn + r11 * ce + r21 * cd
-                cbz = r02 * cn + r12 * ce + r22 * cd
-                keff = 1.0 / m + cbx * cbx / ixx + cby * cby / iyy + cbz * cbz / izz
-                jimp = vr / keff
-                vn -= jimp / m * nn
-                ve -= jimp / m * ne
-                vd -= jimp / m * nd
-                wx -= jimp * cbx / ixx
-                wy -= jimp * cby / iyy
-                wz -= jimp * cbz / izz
-                tension += jimp / h
-        X[L.S_PN * W + i], X[L.S_PE * W + i], X[L.S_PD * W + i] = pn, pe, pd
-        X[L.S_VN * W + i], X[L.S_VE * W + i], X[L.S_VD * W + i] = vn, ve, vd
-        X[L.S_WX * W + i], X[L.S_WY * W + i], X[L.S_WZ * W + i] = wx, wy, wz
-        X[L.B_TENSION * W + i] = tension
-
-
-@_jit_inline
-def _after_physics(X: np.ndarray, nl: int, dt: float, nsub: int, kt: float, t_hover: float, i_hover: float,
-                   i_idle: float, nmot: int, td: float) -> None:
-    """Vector phase: tension, acceleration, current draw, wind and tether distance rows."""
-    tr = kt / t_hover
-    k_cur = tr * math.sqrt(tr) * i_hover / nmot
-    for i in range(nl):
-        X[L.S_TENSION * W + i] = X[L.B_TENSION * W + i] / nsub
-        X[L.S_ACC_UP * W + i] = (X[L.B_VD0 * W + i] - X[L.S_VD * W + i]) / dt
-        # current ~ thrust^1.5 per motor, calibrated at hover, + idle current per armed motor
-        # (T/T_hover)^1.5 = (kt w^2 / T_hover)^1.5 = (kt / T_hover)^1.5 w^3 for w >= 0
-        cur = 0.0
-        for k in range(L.MAX_MOTORS):
-            w = X[(L.S_OMEGA + k) * W + i]
-            cur += w * w * w
-        cur *= k_cur
-        if X[L.S_ARMED * W + i] == 1.0:
-            cur += nmot * i_idle
-        X[L.S_CURRENT * W + i] = cur
-        X[L.S_WIND_N * W + i], X[L.S_WIND_E * W + i] = X[L.B_WIND * W + i], X[(L.B_WIND + 1) * W + i]
-        qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        an = X[L.S_PN * W + i] + td * r02
-        ae = X[L.S_PE * W + i] + td * r12
-        ad = X[L.S_PD * W + i] + td * r22
-        X[L.S_TDIST * W + i] = math.sqrt(an * an + ae * ae + ad * ad)
-
-
-@_jit_inline
 def _euler(X: np.ndarray, used: int) -> None:
     """Scalar phase: the true roll, pitch, yaw of every lane (rows B_EULER), kept from the last
     tick when the quaternion has not changed (B_EULER_Q)."""
     for i in range(used):
-        if _same_q(X, i, L.B_EULER_Q):
+        if same_q(X, i, L.B_EULER_Q):
             continue
         qw, qx, qy, qz = X[L.S_QW * W + i], X[L.S_QX * W + i], X[L.S_QY * W + i], X[L.S_QZ * W + i]
         X[L.B_EULER_Q * W + i], X[(L.B_EULER_Q + 1) * W + i] = qw, qx
@@ -776,17 +545,17 @@ def tick_blocks(blocks: np.ndarray, rngs: np.ndarray, evs: np.ndarray, n_live: i
             X[L.B_TENSION * W + i] = 0.0
     for _sub in range(nsub):
         for b in range(nb):
-            _substep(blocks[b], nl, h, alpha, prm[L.P_KT], prm[L.P_KQ], 1.0 / m, 1.0 / ixx, 1.0 / iyy,
+            substep(blocks[b], nl, h, alpha, prm[L.P_KT], prm[L.P_KQ], 1.0 / m, 1.0 / ixx, 1.0 / iyy,
                      1.0 / izz, ixx, iyy, izz, m, prm[L.P_G], prm[L.P_DRAG_LIN], prm[L.P_DRAG_QUAD],
                      prm[L.P_DRAG_ROT], prm[L.P_ROTOR_R], prm[L.P_ROTOR_DZ], prm[L.P_GE_CAP],
                      prm[L.P_H_REST])
         for b in range(nb):
-            _level(blocks[b], min(W, n_live - b * W))
+            level(blocks[b], min(W, n_live - b * W))
         for b in range(nb):
-            if _any_taut(blocks[b], nl, prm[L.P_TETHER_DZ]):
-                _tether(blocks[b], nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
+            if any_taut(blocks[b], nl, prm[L.P_TETHER_DZ]):
+                tether(blocks[b], nl, prm[L.P_TETHER_DZ], h, m, ixx, iyy, izz)
     for b in range(nb):
-        _after_physics(blocks[b], nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER],
+        after_physics(blocks[b], nl, dt, nsub, prm[L.P_KT], prm[L.P_T_HOVER], prm[L.P_I_HOVER],
                        prm[L.P_I_IDLE], nmot, prm[L.P_TETHER_DZ])
     for b in range(nb):
         _euler(blocks[b], min(W, n_live - b * W))

@@ -7,16 +7,16 @@ lane blocks `(N_BLOCK * LANES,)` hold the `S_*` rows, then the `B_*` rows (input
 memos and the pipeline's engine rows), row r of lane i at r * LANES + i.
 
 The kernel reads these integers as compile-time constants. numba's on-disk cache is keyed on each
-jitted function's own source file (not on what it calls or reads), so `kernel.py` and
-`lanes.py` and `pipeline.py` carry `LAYOUT_VERSION` and all must be bumped when this file or the
-kernel changes (a test checks that they agree).
+jitted function's own source file (not on what it calls or reads), so `kernel.py`,
+`rigid_body.py`, `lanes.py` and `pipeline.py` carry `LAYOUT_VERSION`, and all must be bumped when
+this file or any of them changes (a test checks that they agree).
 """
 
 from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 24
+LAYOUT_VERSION = 26
 
 MAX_MOTORS = 8
 
@@ -99,7 +99,7 @@ B_YAW_STEP = B_EULER + 3  # scratch: the previous measured yaw, and the wrapped 
 # `lanes.load_lane` fills them with nan, which equals nothing
 B_EULER_Q = B_YAW_STEP + 2  # the quaternion w, x, y, z that B_EULER was computed from
 B_BEARING = B_EULER_Q + 4  # fan offset n, e [m] and the bearing atan2(e, n) [rad] computed from it
-B_LEVELLED = B_BEARING + 3  # two entries of `_level`: quaternion in (4), levelled w, z out (2)
+B_LEVELLED = B_BEARING + 3  # two entries of `rigid_body.level`: quaternion in (4), levelled w, z out (2)
 # the compiled pipeline's engine rows (`esm.rigs.sim.pipeline`): the vehicle's column of the
 # engine's `values` (row B_VALUES + esm.signals.INDEX[name]), its waypoint target n, e, h, yaw,
 # the start of its attempt [s] and its tick count

@@ -34,7 +34,7 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel's, lanes') so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 24  # pipeline code revision 8 (lane blocks)
+LAYOUT_VERSION = 26  # pipeline code revision 8 (lane blocks)
 
 _N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
 _NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
