@@ -81,7 +81,7 @@ from esm.rigs.sim.rigid_body import after_physics, any_taut, level, same, same_q
 
 # numba caches on disk keyed on this file only: after editing layout.py or
 # esm/fitness/appendix_a.py, bump this number (it also refreshes the cache).
-LAYOUT_VERSION = 26  # keep equal to layout.LAYOUT_VERSION
+LAYOUT_VERSION = 27  # keep equal to layout.LAYOUT_VERSION
 
 IDLE, ARM, CLIMB, TRACK, LAND, MOTORS_OFF, RESET = range(7)
 W = L.LANES

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from esm.signals import N_SIGNALS
 
-LAYOUT_VERSION = 26
+LAYOUT_VERSION = 27
 
 MAX_MOTORS = 8
 

@@ -34,10 +34,9 @@ from esm.signals import INDEX, N_SIGNALS
 #: numba's disk cache of `run_ticks` is keyed on this file only, not on the kernel functions it
 #: compiles in: keep equal to layout.LAYOUT_VERSION (and kernel's, lanes') so a layout or
 #: kernel change recompiles this file too
-LAYOUT_VERSION = 26  # pipeline code revision 8 (lane blocks)
+LAYOUT_VERSION = 27  # pipeline code revision 8 (lane blocks)
 
-_N, _E, _H, _YAW = INDEX["n"], INDEX["e"], INDEX["h"], INDEX["yaw"]
-_NSP, _YSP = INDEX["n_sp"], INDEX["yaw_sp"]
+_NSP = INDEX["n_sp"]
 _ERR_N, _ERR_YAW, _ERR_POS = INDEX["err_n"], INDEX["err_yaw"], INDEX["err_pos"]
 _T_STATE, _T_ATTEMPT, _T_MISSION = INDEX["t_state"], INDEX["t_attempt"], INDEX["t_mission"]
 _TWO_PI = 2.0 * math.pi
@@ -48,9 +47,9 @@ _EPS_S = 1e-9  # as the Python engine: `after: 10 s` fires on the tick where 10 
 BLOCK_ROW = L.B_VALUES + np.arange(N_SIGNALS, dtype=np.int64)
 BLOCK_ROW[[INDEX[name] for name in SIGNAL_NAMES]] = SIGNAL_STATE
 _T_STATE_ROW = L.B_VALUES + _T_STATE
-_CONSECUTIVE = (INDEX["e_sp"], INDEX["h_sp"], INDEX["yaw_sp"], INDEX["err_e"], INDEX["err_h"], INDEX["e"], INDEX["h"])
-if _CONSECUTIVE != (_NSP + 1, _NSP + 2, _NSP + 3, _ERR_N + 1, _ERR_N + 2, _N + 1, _N + 2):
-    raise RuntimeError("esm.signals: setpoint and error rows must be consecutive n, e, h (, yaw)")
+_CONSECUTIVE = (INDEX["e_sp"], INDEX["h_sp"], INDEX["yaw_sp"], INDEX["err_e"], INDEX["err_h"])
+if _CONSECUTIVE != (_NSP + 1, _NSP + 2, _NSP + 3, _ERR_N + 1, _ERR_N + 2):
+    raise RuntimeError("esm.signals: setpoint rows must be consecutive n, e, h, yaw and error rows n, e, h")
 
 
 @numba.njit(cache=True, inline="always")
@@ -339,10 +338,11 @@ def run_ticks(state: np.ndarray, rng: np.ndarray, gains: np.ndarray, params: np.
             lane_of[v] = p
     spare = np.zeros((1, L.N_BLOCK * W))
     spare_rng = np.empty((1, W), np.uint64)
-    for v in range(n):  # truth of every vehicle from its state, as `SimRig.advance` leaves it
-        _load(spare, spare_rng, 0, v, state, rng, gains, motors, activity, scoring, values, target, attempt_start,
-              vticks)
-        write_truth(spare[0], 0, truth, v)
+    for v in range(n):  # truth of the vehicles that do not fly this call, from their state (the
+        if lane_of[v] < 0:  # others' is written when they leave their lane)
+            _load(spare, spare_rng, 0, v, state, rng, gains, motors, activity, scoring, values, target,
+                  attempt_start, vticks)
+            write_truth(spare[0], 0, truth, v)
     lock_ticks = min(len(samples), limit_ticks - start.max())
     done = _fly(blocks, rngs, evs, blocks.reshape(nb, L.N_BLOCK, W), lane_v, lane_of, n_live, state, rng,
                 params, fit_table, alpha, a_t, b_t, slew, vticks, start, limit_ticks, lock_ticks, lockstep, dt,

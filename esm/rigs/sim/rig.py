@@ -72,8 +72,9 @@ class SimRig:
         self._loaded = np.zeros(0, dtype=bool)
         self._all_loaded = False
         self._telemetry_rows: dict[int, np.ndarray] = {}
-        #: the engine's programs with block rows (`pipeline.block_program`), by id, with the original
-        self._programs: dict[int, tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]] = {}
+        #: the running engine's program and its block-row form (`pipeline.block_program`); one engine
+        #: flies at a time and keeps one program, so only the last pair is kept
+        self._block_program: tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]] | None = None
 
     @classmethod
     def from_profile(cls, source: Any) -> SimRig:
@@ -177,11 +178,9 @@ class SimRig:
         are raised (`esm.rigs.sim.pipeline.run_ticks`); return (ticks done, events)."""
         if not self._all_loaded:
             self._check_gains(commands)
-        mapped = self._programs.get(id(program))
-        if mapped is None or mapped[0] is not program:
-            mapped = (program, pipeline.block_program(program))
-            self._programs[id(program)] = mapped
-        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = mapped[1]
+        if self._block_program is None or self._block_program[0] is not program:
+            self._block_program = (program, pipeline.block_program(program))
+        order, ops, args, starts, depth, event_mask, fast, fast_n, s_rows, s_bounds, s_n, rest = self._block_program[1]
         ticks = pipeline.run_ticks(
             self.state, self.rng, self.gains, self.params, self.motors, self.fitness_table, self.truth,
             np.asarray(commands.activity, dtype=np.int64), np.asarray(commands.scoring, dtype=np.bool_),

@@ -16,7 +16,7 @@ from esm.rigs.sim import layout as L
 
 # numba caches on disk keyed on this file only: keep equal to layout.LAYOUT_VERSION (these
 # functions are compiled into the kernel's callers, so bump theirs with it)
-LAYOUT_VERSION = 26
+LAYOUT_VERSION = 27
 
 W = L.LANES
 _jit = hot(fastmath=False, error_model="numpy")
