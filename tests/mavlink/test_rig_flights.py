@@ -23,6 +23,7 @@ from esm.mission.load import load_mission
 from esm.mission.yamlsrc import load_yaml
 from esm.rigs.base import RunContext
 from esm.rigs.mavlink.autopilot import PARAM_NAMES
+from esm.rigs.mavlink.link import VehicleLink
 from esm.rigs.mavlink.pacing import CATCH_UP_TICKS
 from esm.rigs.mavlink.rig import ORIGINALS, MavlinkRig
 from tests.mavlink.conftest import FAULT_SPEEDUP, ROOT, Proxy, Vehicle, sigint_default, write_profile
@@ -209,6 +210,52 @@ def test_vehicle_restart_mid_flight_reconnects_or_fails_clearly(run_dir: Path, t
         assert rec.final_state == "gave_up"
 
 
+class _ReadLostToCtrlC(VehicleLink):
+    """The rig's link, with a Ctrl-C that lands inside a read once the vehicle is airborne (h >
+    0.15 m, climbing to the first waypoint's 0.2 m): what that read took off the socket is lost,
+    as when a KeyboardInterrupt arrives while `_receive` parses. On a loaded host the rig reads
+    late, so that one read can hold the telemetry of every tick the vehicle was granted (seen
+    under load: the rig's clock stuck at 5456 ms, no later telemetry ever read); that read is made
+    here by reading on until the newest grant's telemetry is in. Deterministic: the vehicle runs
+    only what the rig grants."""
+
+    fired = False
+
+    def _receive(self, timeout_s: float) -> int:
+        n = super()._receive(timeout_s)
+        pos = self.last.get("LOCAL_POSITION_NED")
+        if not _ReadLostToCtrlC.fired and pos is not None and pos.z < -0.15:
+            _ReadLostToCtrlC.fired = True
+            end = time.perf_counter() + 5.0
+            while self.newest_ms < self.permit_ms and time.perf_counter() < end:
+                super()._receive(0.05)
+            assert self.newest_ms >= self.permit_ms, "the vehicle did not run its granted tick"
+            self._inbox.clear()  # read, never applied: the interrupt came first
+            raise KeyboardInterrupt
+        return n
+
+
+def test_ctrl_c_that_loses_a_read_still_lands_and_disarms(run_dir: Path, tmp_path: Path, missions: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """make_safe after a Ctrl-C whose read lost the telemetry of the vehicle's newest granted tick.
+    make_safe used to grant "the vehicle's time as last read + 1 tick", a tick the vehicle had
+    already run: the vehicle's clock stopped in the air and make_safe pumped until its 60 s
+    timeout (the Ctrl-C test's hang under load). It must grant the tick after its latest grant."""
+    vehicle = Vehicle()
+    monkeypatch.setattr("esm.rigs.mavlink.rig.VehicleLink", _ReadLostToCtrlC)
+    monkeypatch.setattr(_ReadLostToCtrlC, "fired", False)
+    try:
+        profile = write_profile(tmp_path, vehicle.port)
+        with pytest.raises(KeyboardInterrupt):
+            _fly(missions / "short.yaml", profile, np.array(HAND_TUNED), run_dir)
+        assert _ReadLostToCtrlC.fired
+        log = _log(run_dir)
+        assert "still armed" not in log and "restored the original parameters" in log, log[-2000:]
+        _assert_safe_and_restored(vehicle.port, run_dir, ("PID_RLL_P",))
+    finally:
+        vehicle.stop()
+
+
 @pytest.mark.parametrize(("sig", "code", "again"), [(signal.SIGINT, 130, None), (signal.SIGTERM, 143, None),
                                                     (signal.SIGINT, 130, signal.SIGTERM)])
 def test_ctrl_c_mid_flight_lands_disarms_and_restores(tmp_path: Path, sig: int, code: int,
@@ -264,11 +311,15 @@ def _ctrl_c_mid_flight(vehicle: Vehicle, tmp_path: Path, mission: Path, sig: int
     assert "loaded PID_RLL_P=600" in log and "restored the original parameters" in log
     if again is not None and f"signal {signal.Signals(again).name} held" in log:  # it came during the landing
         assert proc.returncode == code, err[-2000:]  # held, and not delivered after abort(): the first one's code
-    # ask the vehicle itself: disarmed, on the floor, parameters back
+    _assert_safe_and_restored(vehicle.port, run_dir, ("PID_RLL_P", "PID_H_I"))
+
+
+def _assert_safe_and_restored(port: int, run_dir: Path, names: tuple[str, ...]) -> None:
+    """Ask the vehicle itself: disarmed, on the floor, the parameters `names` back to the originals."""
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
 
-    c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{vehicle.port}", source_system=250, retries=0)
+    c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=250, retries=0)
     hb = c.wait_heartbeat(timeout=10)
     assert hb is not None and not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     c.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
@@ -276,7 +327,7 @@ def _ctrl_c_mid_flight(vehicle: Vehicle, tmp_path: Path, mission: Path, sig: int
     ext = c.recv_match(type="EXTENDED_SYS_STATE", blocking=True, timeout=5)
     assert ext is not None and ext.landed_state == mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND
     originals = json.loads((run_dir / ORIGINALS).read_text())["params"]
-    for name in ("PID_RLL_P", "PID_H_I"):
+    for name in names:
         c.mav.param_request_read_send(1, 1, name.encode(), -1)
         m = c.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
         assert m is not None and m.param_id == name and m.param_value == pytest.approx(originals[name], rel=1e-6)

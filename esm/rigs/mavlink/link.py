@@ -70,6 +70,7 @@ class VehicleLink:
         self.attitude_ms = -1  # time_boot_ms of the latest ATTITUDE applied
         self.newest_ms = -1  # the latest time_boot_ms received (applied or waiting in the inbox)
         self._inbox: deque[Any] = deque()  # received, not applied yet (`pump_until`)
+        self.permit_ms = -1.0  # lockstep: the latest time_boot_ms granted (`permit`)
         self.heartbeat_at = -1e9
         self.heartbeat_ms = -1  # the vehicle's clock (vehicle_ms) when its latest heartbeat came
         self.mode: CopterMode | int | None = None
@@ -129,6 +130,7 @@ class VehicleLink:
         self.conn = conn
         self._dead = False
         self.opens += 1
+        self.permit_ms = -1.0  # a vehicle withdraws what an earlier connection granted and it has not run
         self._hb_wall = 0.0
         self._gcs_heartbeat(force=True)
         # the vehicle's clock at once (a paused lockstep vehicle streams nothing): reveals a reboot
@@ -246,6 +248,7 @@ class VehicleLink:
                 self.vehicle_ms = t_ms
                 self._hb_vehicle_ms = -10**9
                 self.heartbeat_ms = -1
+                self.permit_ms = -1.0
             self.vehicle_ms = max(self.vehicle_ms, t_ms)
             if kind == "ATTITUDE":
                 self.attitude_ms = t_ms
@@ -342,7 +345,8 @@ class VehicleLink:
 
     def permit(self, time_boot_ms: float) -> None:
         """Lockstep: let a `esm sim-vehicle --lockstep` run up to `time_boot_ms` (SYSTEM_TIME with
-        no Unix time, which ArduPilot ignores)."""
+        no Unix time, which ArduPilot ignores); `permit_ms` keeps the latest grant."""
+        self.permit_ms = max(self.permit_ms, float(time_boot_ms))
         self.send(lambda m: m.system_time_send(0, round(time_boot_ms)))
 
     def set_mode(self, mode: CopterMode, *, wait: bool = False) -> int | None:

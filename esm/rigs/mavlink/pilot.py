@@ -225,22 +225,32 @@ class Pilot:
 
     # ------------------------------------------------------------------ abort
     def make_safe(self, timeout_s: float) -> None:
-        """The termination action until the vehicle is disarmed (or `timeout_s` of wall time)."""
+        """The termination action until the vehicle is disarmed (or `timeout_s` of wall time).
+
+        With lockstep the vehicle runs one tick per turn, and each turn grants the tick after the
+        latest one granted (`VehicleLink.permit_ms`), never "the vehicle's time as last read plus
+        one tick": telemetry can be lost on the way in (a Ctrl-C that lands in the link's read
+        drops what that read took off the socket), and a vehicle already run as far as it was
+        granted would then be granted, turn after turn, a tick it has run -- its clock would
+        stop, in the air, until the timeout (the make_safe hang under load, see
+        docs/real-vehicles.md). A turn waits for the granted tick's telemetry (any message stamped
+        that late: ATTITUDE may stream slower than the ticks) for at most 1 s of wall time."""
         link = self.link
         deadline = time.perf_counter() + timeout_s
         self._sent.clear()
         step_ms = round(1000.0 * self.rig.tick_s)
+        granted = link.permit_ms
         while link.armed and link.connected and time.perf_counter() < deadline:
             _n, _e, _h, _yaw, landed = self._state()
             if landed and self._due("disarm"):
                 link.disarm()
             else:
                 self._terminate(landed)
-            if self.profile.lockstep:  # one tick at a time, as in flight: the same ticks on any host
-                target = link.vehicle_ms + step_ms
-                link.permit(target)
+            if self.profile.lockstep:  # one tick at a time, as in flight
+                granted = max(granted, link.vehicle_ms) + step_ms
+                link.permit(granted)
                 turn = time.perf_counter() + 1.0
-                while link.attitude_ms < target and link.connected and time.perf_counter() < turn:
+                while link.vehicle_ms < granted and link.connected and time.perf_counter() < turn:
                     link.pump(0.005)
             else:
                 link.pump(0.01)
