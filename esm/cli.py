@@ -74,6 +74,14 @@ def _parser() -> argparse.ArgumentParser:
                                                    "acceptance.yaml beside the mission or missions/acceptance.yaml)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--realtime", action="store_true", help="pace ticks at the control rate (wall clock)")
+    r.add_argument("--sched", default=None, metavar="POLICY[:PRIORITY]",
+                   help="with --gains: the control loop's scheduling -- other, fifo[:PRIORITY] or rr[:PRIORITY] "
+                        "(1..99, default 50; needs CAP_SYS_NICE), reported in the clock's stats; replaces a "
+                        "MAVLink profile's scheduling: key (esm.scheduling, docs/real-vehicles.md)")
+    r.add_argument("--cpus", default=None, metavar="LIST", help="with --sched: the CPUs the control loop may run "
+                                                                 "on (0, 0,1, 2-3)")
+    r.add_argument("--lock-memory", action="store_true",
+                   help="with --sched: lock the process's memory (mlockall; no page fault stalls a tick)")
     r.add_argument("--json", action="store_true", help="print the records as JSON")
     r.add_argument("--viewer", action="store_true", help="stream the run live to a spawned Rerun viewer")
     r.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording of the run")
@@ -226,6 +234,34 @@ def _schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _scheduling(args: argparse.Namespace) -> Any:
+    """`--sched`, `--cpus`, `--lock-memory` as an `esm.scheduling.Scheduling` (None: not given)."""
+    if args.sched is None:
+        return None
+    from esm.scheduling import Scheduling
+
+    try:
+        return Scheduling.parse(args.sched, args.cpus, args.lock_memory)
+    except ValueError as exc:
+        raise EsmError(f"--sched {args.sched}{f' --cpus {args.cpus}' if args.cpus else ''}: {exc}") from None
+
+
+def _fly(args: argparse.Namespace, loaded: Any, rig: Any, batch: int, stage: str, clock: Any,
+         observers: Any) -> Any:
+    """One evaluation: the dry run's trajectories, or `--gains` on every vehicle of the batch."""
+    from esm.engine.batch import run_batch
+
+    if args.dry_run:
+        return run_batch(loaded, rig, batch, stage=stage, clock=clock, observers=observers)
+    import numpy as np
+
+    if batch < 1:
+        raise EsmError(f"--batch: expected at least 1, got {batch}")
+    gains = np.tile(_gains(args.gains, rig.gain_space), (batch, 1))
+    return run_batch(loaded, rig, batch, stage=stage, clock=clock, gains=gains,
+                     seeds=[args.seed + v for v in range(batch)], observers=observers)
+
+
 def _stage_name(loaded, stage: str | None) -> str:  # type: ignore[no-untyped-def]
     from esm.errors import known_list
 
@@ -252,10 +288,10 @@ def _run(args: argparse.Namespace) -> int:
         args.gains = "hand_tuned"
     if args.seed is None:
         args.seed = 0
-    from esm.engine.batch import run_batch
     from esm.engine.clock import RealTimeClock, SimClock
     from esm.mission.load import load_mission
 
+    sched = _scheduling(args)
     loaded = load_mission(args.file)
     stage = _stage_name(loaded, args.stage)
     if not args.dry_run:
@@ -276,6 +312,11 @@ def _run(args: argparse.Namespace) -> int:
                        "realtime or vehicle); drop --realtime")
     dt_s = 1.0 / loaded.mission.control_rate
     clock = RealTimeClock(dt_s) if args.realtime else SimClock(dt_s)
+    if sched is not None and not (args.realtime or rig.capabilities.self_paced):  # never an unpaced loop at a
+        raise EsmError("--sched: schedules a paced control loop; add --realtime (or fly a rig that paces "  # real-
+                       "itself, e.g. --rig mavlink-sim)")  # time priority: it would hold a CPU for the whole run
+    if sched is not None and hasattr(rig, "scheduling"):  # a rig that schedules its own loop (MAVLink) is told
+        rig.scheduling, rig.scheduling_keys, sched = sched, (), None  # its refusal then names --sched
     telemetry = None
     if args.viewer or args.save or args.serve:
         from esm.telemetry.cli import Telemetry
@@ -283,16 +324,10 @@ def _run(args: argparse.Namespace) -> int:
         telemetry = Telemetry.open(args, batch, loaded)
     observers = telemetry.observers if telemetry else ()
     wall0 = time.perf_counter()
-    if args.dry_run:
-        records = run_batch(loaded, rig, batch, stage=stage, clock=clock, observers=observers)
-    else:
-        import numpy as np
+    from esm.scheduling import scheduled
 
-        if batch < 1:
-            raise EsmError(f"--batch: expected at least 1, got {batch}")
-        gains = np.tile(_gains(args.gains, rig.gain_space), (batch, 1))
-        records = run_batch(loaded, rig, batch, stage=stage, clock=clock, gains=gains,
-                            seeds=[args.seed + v for v in range(batch)], observers=observers)
+    with scheduled(sched, "--sched", "--cpus", "--lock-memory"):
+        records = _fly(args, loaded, rig, batch, stage, clock, observers)
     wall_s = time.perf_counter() - wall0
     if args.json:
         print(json.dumps([_record_json(r) for r in records], indent=2))

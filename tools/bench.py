@@ -215,11 +215,15 @@ def main() -> None:
     mv.add_argument("--json", action="store_true")
     mv.add_argument("--speedups", default="1,20", help="comma-separated vehicle speedups (1: real time)")
     mv.add_argument("--seed", type=int, default=1)
+    mv.add_argument("--sched", default="", metavar="LIST",
+                    help="speedup 1 once per scheduling, in this order, in the same run: e.g. other,fifo:50 "
+                         "(rig, vehicle and host baseline alike; esm.scheduling; default: as started)")
     args = p.parse_args()
     if args.what == "mavlink":
         from tools.bench_mavlink import bench_mavlink
 
-        results = bench_mavlink([float(k) for k in args.speedups.split(",")], args.seed)
+        results = bench_mavlink([float(k) for k in args.speedups.split(",")], args.seed,
+                                [x for x in args.sched.split(",") if x])
         print(json.dumps({"results": results}, indent=2 if args.json else None))
         return
     if args.what == "tracking":

@@ -9,7 +9,11 @@ Modes (one result each):
   same pacer, for as many ticks, with no esm and no MAVLink work per tick (its link is a socket
   nobody writes to, so each wait sleeps in select as a MAVLink wait does; the garbage collector
   off as in the flight; the vehicle process stopped). What the baseline misses, the host alone
-  misses (late wake-ups: other processes, steal time);
+  misses (late wake-ups: other processes, steal time). `--sched other,fifo:50` flies this row once
+  per scheduling (esm.scheduling: the rig's profile key `scheduling:`, `esm sim-vehicle --sched`
+  and the baseline alike), so the policies are compared in one run; each row and baseline reports
+  the scheduling in force, the slowest ticks, and the host's steal time meanwhile (`steal_ms`,
+  /proc/stat: time the hypervisor ran something else while this VM wanted a CPU);
 - speedup K (>= 20), `clock: vehicle`: the vehicle free-runs at K x real time and the rig follows
   its time_boot_ms, each tick reading the telemetry of its own time (stale_samples counts ticks
   without a fresh ATTITUDE; lag_*_ms how far the vehicle had run ahead when a tick started, i.e.
@@ -42,10 +46,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _vehicle(speedup: float, lockstep: bool) -> tuple[subprocess.Popen, int]:
+def _vehicle(speedup: float, lockstep: bool, sched: str | None = None) -> tuple[subprocess.Popen, int]:
     cmd = [sys.executable, "-m", "esm.cli", "sim-vehicle", "--listen", "tcp:127.0.0.1:0",
            "--speedup", str(speedup), "--rig", str(ROOT / "rigs" / "sim-hexacopter.yaml"),
-           *(["--lockstep"] if lockstep else [])]
+           *(["--lockstep"] if lockstep else []), *(["--sched", sched] if sched else [])]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=ROOT,  # stopped by SIGINT, even from a
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # background shell
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -57,10 +61,15 @@ def _vehicle(speedup: float, lockstep: bool) -> tuple[subprocess.Popen, int]:
     return proc, int(found.group(1))
 
 
-def _profile(folder: Path, port: int, clock: str, lockstep: bool) -> Path:
+def _profile(folder: Path, port: int, clock: str, lockstep: bool, sched: str | None = None) -> Path:
     text = (ROOT / "rigs" / "mavlink-sim.yaml").read_text().replace("tcp:127.0.0.1:5760", f"tcp:127.0.0.1:{port}")
     text = re.sub(r"(?m)^clock:.*$", f"clock: {clock}", text)
     text = re.sub(r"(?m)^lockstep:.*$", f"lockstep: {'true' if lockstep else 'false'}", text)
+    if sched:
+        from esm.scheduling import Scheduling
+
+        spec = Scheduling.parse(sched)
+        text += f"scheduling: {{policy: {spec.policy.value}, priority: {spec.priority}}}\n"
     path = folder / f"bench-{clock}-{lockstep}.yaml"
     path.write_text(text)
     return path
@@ -88,18 +97,31 @@ class _IdleLink:
         self._peer.close()
 
 
-def host_baseline(ticks: int, dt_s: float) -> dict[str, Any]:
-    """The real-time pacer alone for `ticks` ticks of `dt_s` (module docstring)."""
+def steal_ms() -> float:
+    """The host's steal time so far [ms], all CPUs (/proc/stat; 0 where there is none)."""
+    try:
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = f.readline().split()
+        return int(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def host_baseline(ticks: int, dt_s: float, sched: str | None = None) -> dict[str, Any]:
+    """The real-time pacer alone for `ticks` ticks of `dt_s`, under `sched` (module docstring)."""
     from esm.rigs.mavlink.pacing import Pacer
+    from esm.scheduling import Scheduling, scheduled
 
     link = _IdleLink()
     gc.collect()
     gc.freeze()
     gc.disable()
+    steal0 = steal_ms()
     try:
-        pacer = Pacer("realtime", link)
-        for _ in range(ticks + 1):  # the first wait starts the clock
-            pacer.wait(dt_s)
+        with scheduled(Scheduling.parse(sched) if sched else None, "--sched"):
+            pacer = Pacer("realtime", link)
+            for _ in range(ticks + 1):  # the first wait starts the clock
+                pacer.wait(dt_s)
     finally:
         gc.enable()
         gc.unfreeze()
@@ -107,10 +129,12 @@ def host_baseline(ticks: int, dt_s: float) -> dict[str, Any]:
     st = pacer.stats()
     return {"ticks": int(st["ticks"]), "deadline_misses": int(st["deadline_misses"]),
             "overruns": int(st["overruns"]), "late_wakeups": int(st["late_wakeups"]),
-            "jitter_p99_ms": round(st["jitter_p99_ms"], 3), "max_late_ms": round(st["max_late_ms"], 2)}
+            "jitter_p99_ms": round(st["jitter_p99_ms"], 3), "max_late_ms": round(st["max_late_ms"], 2),
+            "steal_ms": round(steal_ms() - steal0), "scheduling": st["scheduling"]}
 
 
-def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: float) -> dict[str, Any]:
+def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: float,
+        sched: str | None = None) -> dict[str, Any]:
     from esm.control.gains import HAND_TUNED
     from esm.engine.batch import run_batch
     from esm.mission.load import load_mission
@@ -118,15 +142,15 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
     from esm.rigs.base import RunContext
     from esm.rigs.mavlink.rig import MavlinkRig
 
-    proc, port = _vehicle(speedup, lockstep)
+    proc, port = _vehicle(speedup, lockstep, sched)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            rig = MavlinkRig.from_profile(load_yaml(_profile(Path(tmp), port, clock, lockstep)))
+            rig = MavlinkRig.from_profile(load_yaml(_profile(Path(tmp), port, clock, lockstep, sched)))
             rig.set_run_context(RunContext(Path(tmp) / "run"))
             loaded = load_mission(ROOT / "missions" / "ose.yaml")
-            t0 = time.perf_counter()
+            t0, steal0 = time.perf_counter(), steal_ms()
             rec = run_batch(loaded, rig, 1, gains=np.array(HAND_TUNED)[None], seeds=[seed])[0]
-            wall = time.perf_counter() - t0
+            wall, stolen = time.perf_counter() - t0, steal_ms() - steal0
             stats = rig.clock_stats()
     finally:
         proc.send_signal(signal.SIGINT)
@@ -144,7 +168,9 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
     if realtime:
         out.update(overruns=int(stats["overruns"]), overrun_ticks=stats["overrun_ticks"],
                    max_tick_cpu_ms=round(stats["max_tick_cpu_ms"], 2), late_wakeups=int(stats["late_wakeups"]),
-                   max_late_ms=round(stats["max_late_ms"], 2), host_baseline=host_baseline(int(stats["ticks"]), dt_s))
+                   max_late_ms=round(stats["max_late_ms"], 2), steal_ms=round(stolen),
+                   scheduling=stats["scheduling"], slowest_ticks=stats["slowest_ticks"],
+                   host_baseline=host_baseline(int(stats["ticks"]), dt_s, sched))
     elif not lockstep:
         out.update(lag_median_ms=round(stats["lag_median_ms"], 1), lag_p99_ms=round(stats["lag_p99_ms"], 1),
                    lag_max_ms=round(stats["lag_max_ms"], 1),
@@ -153,7 +179,7 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
     return out
 
 
-def bench_mavlink(speedups: list[float], seed: int) -> list[dict[str, Any]]:
+def bench_mavlink(speedups: list[float], seed: int, scheds: list[str] | None = None) -> list[dict[str, Any]]:
     from esm.control.gains import HAND_TUNED
     from esm.engine.batch import run_batch
     from esm.mission.load import load_mission
@@ -166,7 +192,8 @@ def bench_mavlink(speedups: list[float], seed: int) -> list[dict[str, Any]]:
     out = []
     for k in speedups:
         if k == 1:
-            out.append(one(1.0, "realtime", False, seed, sim_fitness))
+            for sched in scheds or [None]:
+                out.append(one(1.0, "realtime", False, seed, sim_fitness, sched))
         else:
             out.append(one(k, "vehicle", False, seed, sim_fitness))
             out.append(one(k, "vehicle", True, seed, sim_fitness))

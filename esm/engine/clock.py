@@ -10,6 +10,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from esm.scheduling import in_force
+
 
 class Clock(Protocol):
     dt_s: float
@@ -73,9 +75,10 @@ class RealTimeClock:
     guards, transitions, observers) used more than a period of this thread's CPU time — esm's
     own cost — else a *late wake-up* (the work fitted; the sleep ended late, or the thread was
     preempted: the OS ran something else, or the host stalled the VM). `work` is the wall time
-    between ticks. The first tick asks for a 1 µs timer slack (`tight_timer_slack`).
+    between ticks. The first tick asks for a 1 µs timer slack (`tight_timer_slack`) and reads which
+    scheduling the loop runs under (`esm.scheduling.in_force`: `esm run --sched` sets it).
     `stats()` reports ticks, misses (overruns, late wake-ups), the lateness (jitter) p50/p99/max
-    and the work per tick p50/p99/max, in ms."""
+    and the work per tick p50/p99/max, in ms, and the scheduling."""
 
     dt_s: float
     ticks: int = 0
@@ -86,6 +89,7 @@ class RealTimeClock:
     work_s: list[float] = field(default_factory=list)
     keep_jitter: int = 100_000
     timer_slack_tight: bool = False
+    scheduling: dict[str, object] = field(default_factory=dict)  # esm.scheduling.in_force() at the first tick
     _anchor: float | None = None  # wall time [s] when tick `_anchor_tick` was due
     _anchor_tick: int = 0
     _returned: float | None = None  # wall time [s] the previous tick() returned
@@ -100,6 +104,7 @@ class RealTimeClock:
         now, cpu = time.perf_counter(), time.thread_time()
         if self._anchor is None:  # the first tick starts the schedule
             self.timer_slack_tight = tight_timer_slack()
+            self.scheduling = in_force()
             self._anchor, self._anchor_tick = now, self.ticks
         work = 0.0 if self._returned is None else now - self._returned
         work_cpu = 0.0 if self._returned is None else cpu - self._returned_cpu
@@ -119,7 +124,7 @@ class RealTimeClock:
         self._returned, self._returned_cpu = now, time.thread_time()
         return self.now_s
 
-    def stats(self) -> dict[str, float]:
+    def stats(self) -> dict[str, object]:
         def pct(values: list[float]) -> tuple[float, float, float]:
             v = sorted(values) or [0.0]
             return v[len(v) // 2] * 1e3, v[min(len(v) - 1, int(len(v) * 0.99))] * 1e3, v[-1] * 1e3
@@ -130,4 +135,4 @@ class RealTimeClock:
                 "late_wakeups": self.misses - self.overruns, "jitter_p50_ms": p50, "jitter_p99_ms": p99,
                 "jitter_max_ms": self.max_late_s * 1e3, "max_late_ms": self.max_late_s * 1e3,
                 "work_p50_ms": w50, "work_p99_ms": w99, "work_max_ms": wmax,
-                "timer_slack_1us": self.timer_slack_tight}
+                "timer_slack_1us": self.timer_slack_tight, "scheduling": dict(self.scheduling)}

@@ -27,6 +27,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     v.add_argument("--vision", action="store_true",
                    help="horizontal position from received VISION_POSITION_ESTIMATE messages instead of the "
                         "sim's camera model (sets EK3_SRC1_POSXY = 6, ArduPilot's ExternalNav)")
+    v.add_argument("--sched", default=None, metavar="POLICY[:PRIORITY]",
+                   help="the vehicle loop's scheduling: other, fifo[:PRIORITY] or rr[:PRIORITY] (1..99, default 50; "
+                        "needs CAP_SYS_NICE; esm.scheduling)")
+    v.add_argument("--cpus", default=None, metavar="LIST", help="with --sched: the CPUs the loop may run on "
+                                                                 "(0, 0,1, 2-3)")
+    v.add_argument("--lock-memory", action="store_true", help="with --sched: lock the process's memory (mlockall)")
     v.set_defaults(func=_sim_vehicle)
 
     r = sub.add_parser("rig", help="rig tools: preflight check of a profile, restore a vehicle's parameters")
@@ -59,10 +65,17 @@ def resolve_profile(spec: str) -> Path:
 
 def _sim_vehicle(args: argparse.Namespace) -> int:
     from esm.rigs.mavlink.vehicle import serve
+    from esm.scheduling import Scheduling
 
+    if (args.cpus is not None or args.lock_memory) and args.sched is None:
+        raise EsmError("--cpus, --lock-memory: only with --sched POLICY[:PRIORITY] (the vehicle loop's scheduling)")
+    try:
+        sched = Scheduling.parse(args.sched, args.cpus, args.lock_memory) if args.sched is not None else None
+    except ValueError as exc:
+        raise EsmError(f"--sched {args.sched}{f' --cpus {args.cpus}' if args.cpus else ''}: {exc}") from None
     try:
         return serve(resolve_profile(args.rig), args.listen, args.speedup, args.seed, args.signing_key,
-                     args.lockstep, args.vision)
+                     args.lockstep, args.vision, sched)
     except ValueError as exc:
         raise EsmError(str(exc)) from None
 

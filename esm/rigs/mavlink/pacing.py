@@ -37,12 +37,20 @@ run that far (and sends the ATTITUDE last of a tick's telemetry). The first tick
 order, so whatever the tick's commands brought back (a COMMAND_ACK) is read in that tick on any
 host, and a flight's records do not depend on how fast either process runs. A tick whose
 ATTITUDE sample is not newer than the previous tick's is a *stale sample*.
+
+To find what a slow tick did, `realtime` keeps the `SLOWEST_TICKS` ticks that used the most CPU
+(`slowest_ticks`: tick, CPU ms, how late the next start was, and the rig's `label` -- the engine
+activity of the tick), and the stats say which scheduling the loop ran under (`scheduling`,
+`esm.scheduling.in_force`, read at the first tick).
 """
 
 from __future__ import annotations
 
+import heapq
 import time
 from typing import Any
+
+from esm.scheduling import in_force
 
 #: lockstep: how long one turn of the vehicle may take before the tick goes on without it (a
 #: loaded host can starve either process for a while; below the profiles' 3 s heartbeat limit)
@@ -58,6 +66,8 @@ CATCH_UP_TICKS = 3
 #: vehicle clock: a vehicle clock this far [ms] from the tick's (an outage: it ran on; a reboot:
 #: it went back) re-bases the mapping instead of rushing through the gap
 REBASE_MS = 1000.0
+#: realtime: how many of the ticks that used the most CPU the stats list (`slowest_ticks`)
+SLOWEST_TICKS = 8
 
 
 class Pacer:
@@ -82,6 +92,9 @@ class Pacer:
         self.catch_ups = 0  # vehicle clock: times the rig gave up samples to catch up
         self.max_late_s = 0.0
         self.stalled = False  # vehicle clock: the last wait ended without the vehicle's time arriving
+        self.label = ""  # what the tick being waited for did (the rig sets the engine's activity)
+        self._slowest: list[tuple[float, int, float, str]] = []  # heap: (CPU s, tick, late s, label)
+        self.scheduling: dict[str, Any] = {}  # esm.scheduling.in_force() at the first tick
         self.restart()
 
     def restart(self) -> None:
@@ -98,6 +111,8 @@ class Pacer:
         if not self.lockstep:
             link.flush()  # this tick's commands (with lockstep they go out with the permit)
         if self._t0 is None:
+            if not self.scheduling:
+                self.scheduling = in_force()
             self._t0 = now
             self._started_cpu = time.thread_time()
             # lockstep: the vehicle's time asked for, which is also a barrier -- the vehicle answers in
@@ -123,6 +138,10 @@ class Pacer:
             cpu = time.thread_time()
             tick_cpu = cpu - self._started_cpu
             self.max_tick_cpu_s = max(self.max_tick_cpu_s, tick_cpu)
+            if len(self._slowest) < SLOWEST_TICKS:
+                heapq.heappush(self._slowest, (tick_cpu, self.ticks, late, self.label))
+            elif tick_cpu > self._slowest[0][0]:
+                heapq.heapreplace(self._slowest, (tick_cpu, self.ticks, late, self.label))
             if late > dt_s:  # missed: counted once; the schedule restarts from this tick
                 self.misses += 1
                 if tick_cpu > dt_s:
@@ -176,4 +195,6 @@ class Pacer:
                 "max_late_ms": self.max_late_s * 1e3,
                 "jitter_median_ms": j[len(j) // 2] * 1e3, "jitter_p99_ms": j[int(len(j) * 0.99)] * 1e3,
                 "lag_median_ms": lag[len(lag) // 2], "lag_p99_ms": lag[int(len(lag) * 0.99)], "lag_max_ms": lag[-1],
-                "skipped_ms": self.skipped_ms}
+                "skipped_ms": self.skipped_ms, "scheduling": dict(self.scheduling),
+                "slowest_ticks": [{"tick": k, "cpu_ms": round(c * 1e3, 3), "late_ms": round(lt * 1e3, 3), "label": lab}
+                                  for c, k, lt, lab in sorted(self._slowest, reverse=True)]}

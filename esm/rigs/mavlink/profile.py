@@ -10,6 +10,9 @@ Keys (units written out, as in every profile; `MavlinkProfile` below is the auth
                     (ticks follow the vehicle's time_boot_ms: a sped-up SITL runs faster)
   lockstep          with clock: vehicle, grant the vehicle each tick (SYSTEM_TIME; `esm
                     sim-vehicle --lockstep`): the same records at any speedup and host load
+  scheduling        optional: real-time scheduling of the rig's control loop while connected
+                    (policy other | fifo | rr, priority 1..99, cpus, lock_memory; esm.scheduling);
+                    `esm run --sched` replaces it
   seed_param        a vehicle parameter that restarts a simulated vehicle from a seed
                     (SIM_SEED of `esm sim-vehicle`): set to each flight's seed mod 2^24
   telemetry_rates   message name -> rate, requested with MAV_CMD_SET_MESSAGE_INTERVAL
@@ -51,6 +54,7 @@ from esm.errors import EsmError, Problem, did_you_mean
 from esm.quantity import Quantity
 from esm.rigs.mavlink.vision import VisionProfile
 from esm.rigs.mavlink.wire import CopterMode, FirmwareVersion
+from esm.scheduling import DEFAULT_PRIORITY, Policy, Scheduling
 from esm.units import FREQUENCY, LENGTH, TIME
 
 Length = Annotated[float, Quantity(LENGTH)]
@@ -69,6 +73,25 @@ class Link(_M):
     heartbeat_timeout: Time = 3.0
     telemetry_timeout: Time = 0.5
     connect_timeout: Time = 10.0
+
+
+class SchedulingKey(_M):
+    """`scheduling:` -- the control loop's policy while the rig is connected (esm.scheduling)."""
+
+    policy: Literal["other", "fifo", "rr"] = "other"
+    priority: int | None = Field(default=None, ge=0, le=99)  # None: 50 with fifo/rr (DEFAULT_PRIORITY)
+    cpus: tuple[Annotated[int, Field(ge=0)], ...] | None = None
+    lock_memory: bool = False
+
+    def spec(self) -> Scheduling:
+        policy = Policy(self.policy)
+        prio = self.priority if self.priority is not None else (0 if policy is Policy.OTHER else DEFAULT_PRIORITY)
+        return Scheduling(policy, prio, self.cpus, self.lock_memory)
+
+    @model_validator(mode="after")
+    def _check(self) -> SchedulingKey:
+        self.spec()  # ValueError: a priority without fifo/rr, or 0 with them
+        return self
 
 
 class Params(_M):
@@ -176,6 +199,7 @@ class MavlinkProfile(_M):
     signing_key_file: str | None = None
     clock: Literal["realtime", "vehicle"] = "realtime"
     lockstep: bool = False
+    scheduling: SchedulingKey | None = None
     seed_param: str | None = None
     telemetry_rates: dict[str, Rate] = Field(default_factory=dict)
     link: Link = Field(default_factory=Link)

@@ -50,6 +50,10 @@ from esm.rigs.mavlink.pilot import Pilot
 from esm.rigs.mavlink.profile import MavlinkProfile, profile_from_source
 from esm.rigs.mavlink.vision import VisionForwarder
 from esm.rigs.mavlink.wire import ArenaOrigin, FirmwareVersion, mav, read_signing_key
+from esm.scheduling import Scheduling
+from esm.scheduling import apply as apply_scheduling
+from esm.scheduling import in_force as scheduling_in_force
+from esm.scheduling import restore as restore_scheduling
 from esm.signals import INDEX
 
 _I = INDEX
@@ -108,6 +112,15 @@ class MavlinkRig:
             self.vision = VisionForwarder(vp, vp.load_calibration(base, at), self.origin, self.log,
                                           vp.resolved_source(base, at))
         self._gc_was_enabled = False
+        #: the control loop's scheduling while connected (the profile's `scheduling:`; `esm run --sched`
+        #: replaces both); applied at connect, put back at close (esm.scheduling)
+        self.scheduling: Scheduling | None = profile.scheduling.spec() if profile.scheduling is not None else None
+        at = where or (lambda path: None)
+        #: how a refusal names the key: the profile's scheduling.policy / .cpus / .lock_memory at file:line
+        self.scheduling_keys = tuple(
+            f"{at(['scheduling', k]) or at(['scheduling']) or 'rig profile'} scheduling.{k}".lstrip()
+            for k in ("policy", "cpus", "lock_memory")) if profile.scheduling is not None else ()
+        self._sched_before: Any = None
         self.tick_s = 0.004  # the engine's control period (each step says; 250 Hz until the first)
 
     @classmethod
@@ -168,6 +181,7 @@ class MavlinkRig:
         self._save_originals()
         self.pacer = Pacer(p.clock, self.link, lockstep=p.lockstep, patience_s=p.link.telemetry_timeout)
         self._quiet_gc()
+        self._schedule()
         self._seeds = [int(x) for x in np.asarray(seeds).reshape(-1)]
         self.pilot = Pilot(self, self.link)
         if p.seed_param:  # a simulated vehicle starts the flight from its seed, at the start pose
@@ -230,6 +244,7 @@ class MavlinkRig:
         assert self.pilot is not None and self.pacer is not None
         self.pilot.begin_reset()
         deadline = time.perf_counter() + 120.0
+        self.pacer.label = "reset"
         while not self.pilot.reset_finished:
             self.pilot.drive(Activity.RESET, None)
             self.pacer.wait(self.tick_s)  # which reads the tick's telemetry
@@ -256,6 +271,7 @@ class MavlinkRig:
             self.log("re-loading the candidate's gains (after a reset on the originals, or a reboot)")
             self.load(np.zeros(1), self._genome_of(self._loaded))
         self.pilot.drive(activity, sp)
+        self.pacer.label = activity.name
         self.pacer.wait(dt_s)  # which reads the tick's telemetry (esm.rigs.mavlink.pacing)
         events = self._signals(signals, commands, activity)
         if self.pilot.reset_finished:
@@ -516,6 +532,9 @@ class MavlinkRig:
             self.link.close()
         self.link = None
         self._restore_gc()
+        if self._sched_before is not None:
+            before, self._sched_before = self._sched_before, None
+            restore_scheduling(before)
         self._uninstall_sigterm()
         if self._log_file is not None:
             self._log_file.close()
@@ -533,6 +552,15 @@ class MavlinkRig:
         if self.profile.clock == "realtime" and gc.isenabled():
             gc.disable()
             self._gc_was_enabled = True
+
+    def _schedule(self) -> None:
+        """The control loop's real-time scheduling from now until close (esm.scheduling): a
+        SchedulingError (one line, naming the key and what is needed) when the host refuses."""
+        if self.scheduling is None or not self.scheduling.changes_anything or self._sched_before is not None:
+            return
+        self._sched_before = apply_scheduling(self.scheduling, *(self.scheduling_keys or ("--sched", "--cpus",
+                                                                                          "--lock-memory")))
+        self.log(f"scheduling: {self.scheduling.describe()} (in force: {scheduling_in_force()})")
 
     def _restore_gc(self) -> None:
         if self._gc_was_enabled:

@@ -42,6 +42,9 @@ from typing import Any
 from esm.rigs.mavlink.autopilot import SimAutopilot
 from esm.rigs.mavlink.codec import FastMAVLink
 from esm.rigs.mavlink.wire import parse_listen
+from esm.scheduling import Scheduling
+from esm.scheduling import apply as apply_scheduling
+from esm.scheduling import restore as restore_scheduling
 
 
 class _Buffer:
@@ -232,8 +235,10 @@ class SimVehicle:
 
 
 def serve(rig_path: Path, listen: str, speedup: float, seed: int, signing_key_path: Path | None,
-          lockstep: bool = False, vision: bool = False) -> int:
-    """The `esm sim-vehicle` command: build the vehicle, print where it listens, run until Ctrl-C."""
+          lockstep: bool = False, vision: bool = False, sched: Scheduling | None = None) -> int:
+    """The `esm sim-vehicle` command: build the vehicle, print where it listens, run until Ctrl-C
+    (under `sched`, `--sched`: applied before the banner, so a refusal is the command's one line
+    before anyone connects, and in force until the loop ends; esm.scheduling)."""
     from esm.mission.yamlsrc import load_yaml
     from esm.rigs.mavlink.wire import read_signing_key
     from esm.rigs.sim.profile import profile_from_source
@@ -244,19 +249,26 @@ def serve(rig_path: Path, listen: str, speedup: float, seed: int, signing_key_pa
     rig = SimRig(profile_from_source(load_yaml(rig_path)))
     autopilot = SimAutopilot(rig, seed, posxy_source=6 if vision else 0)
     vehicle = SimVehicle(autopilot, host, port, speedup=speedup, signing_key=key, lockstep=lockstep)
-    print(f"esm sim-vehicle: listening on tcp:{vehicle.host}:{vehicle.port} (speedup {speedup:g}, seed {seed}, "
-          f"signing {'on' if key else 'off'}, lockstep {'on' if lockstep else 'off'}, "
-          f"position {'vision (EK3_SRC1_POSXY 6)' if vision else 'sim camera'}, profile {rig_path})",
-          file=sys.stderr, flush=True)
     import gc
 
     gc.collect()
     gc.freeze()  # later collections skip what start-up made (numba, numpy, pymavlink): no 0.1 s pauses between ticks
     try:
+        before = apply_scheduling(sched, "--sched", "--cpus", "--lock-memory") if sched is not None else None
+    except BaseException:
+        vehicle.close()
+        raise
+    print(f"esm sim-vehicle: listening on tcp:{vehicle.host}:{vehicle.port} (speedup {speedup:g}, seed {seed}, "
+          f"signing {'on' if key else 'off'}, lockstep {'on' if lockstep else 'off'}, "
+          f"position {'vision (EK3_SRC1_POSXY 6)' if vision else 'sim camera'}, profile {rig_path}"
+          + (f", {sched.describe()}" if sched is not None else "") + ")", file=sys.stderr, flush=True)
+    try:
         vehicle.run()
     except KeyboardInterrupt:
         pass
     finally:
+        if before is not None:
+            restore_scheduling(before)
         vehicle.close()
         nav = vehicle.ap.extnav
         if nav.enabled or nav.received or nav.ignored:  # only when external navigation was in play
