@@ -56,10 +56,10 @@ def test_flight_on_the_rendered_camera_reaches_the_vehicle(run_dir: Path, tmp_pa
     log = (run_dir / "rig.log").read_text()
     assert "preflight vision position: ok" in log and "EK3_SRC1_POSXY 6" in log
     sent = int(re.search(r"vision: (\d+) VISION_POSITION_ESTIMATE sent", log).group(1))  # type: ignore[union-attr]
-    # every message used by the vehicle -- but, likely, one forwarded after the rig's last permit: the
-    # pipelined lockstep vehicle handles what follows a permit only once it has run that far, and
-    # it never does once the rig has closed (the speed engineer saw 270 of 271, 2 of 13 runs)
-    assert sent > 200 and sent - got["received"] in (0, 1) and got["ignored"] == 0, (sent, got)
+    # every message used by the vehicle: the rig hangs up only after a round trip (`MavlinkRig`'s
+    # close), so the last one and the last permit have been handled before the vehicle is stopped
+    # (270 of 271 in 2 of 13 runs before: the vehicle stopped with them unread in its socket)
+    assert sent > 200 and sent == got["received"] and got["ignored"] == 0, (sent, got)
     assert got["rate_hz"] == pytest.approx(50.0, abs=0.5)  # `rate`, on the vehicle's clock
     assert got["std_mm"] == pytest.approx(2.0, abs=1e-3)  # `position_std`, through the covariance
     assert got["age_ms_max"] <= 8.0  # lockstep: a frame is used at the vehicle's next tick or the one after

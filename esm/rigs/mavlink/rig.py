@@ -529,6 +529,7 @@ class MavlinkRig:
             self.vision.stop()
         if self.link is not None:
             self.link.on_pump = None
+            self._hang_up()
             self.link.close()
         self.link = None
         self._restore_gc()
@@ -539,6 +540,20 @@ class MavlinkRig:
         if self._log_file is not None:
             self._log_file.close()
             self._log_file = None
+
+    def _hang_up(self) -> None:
+        """One round trip before the link closes (MAV_CMD_REQUEST_MESSAGE of a HEARTBEAT, answered
+        by COMMAND_ACK): the vehicle handles a connection's messages in order (a lockstep sim
+        vehicle once it has run the ticks it was granted), so when the answer is in, everything
+        sent before -- the last VISION_POSITION_ESTIMATE, setpoint and permit, none of which is
+        answered -- has been handled, and a vehicle stopped as soon as the run ends has seen it
+        all (without it `esm sim-vehicle` stopped at once counted 270 of 271 estimates, 1 run in
+        6: the last one and the last permit still unread in its socket)."""
+        link = self.link
+        assert link is not None
+        if link.connected and link.command(mav.MAV_CMD_REQUEST_MESSAGE, float(mav.MAVLINK_MSG_ID_HEARTBEAT),
+                                           timeout_s=self.profile.params.timeout, retries=0) is None:
+            self.log("hang-up: no answer from the vehicle; the last messages sent may not have reached it")
 
     def _quiet_gc(self) -> None:
         """Keep the garbage collector out of the ticks: what exists now (modules, numba, the
