@@ -1,5 +1,14 @@
-"""Real `esm sim-vehicle` processes on free 127.0.0.1 ports, profiles pointing at them, and a TCP
-proxy that can cut the link. Nothing of MAVLink is mocked: every test talks over real sockets."""
+"""Real `esm sim-vehicle` processes on free 127.0.0.1 ports, profiles pointing at them, a TCP
+proxy that can cut the link, and the triggers of the fault tests. Nothing of MAVLink is mocked:
+every test talks over real sockets.
+
+Faults are injected at a moment of the flight, never of the wall clock: a lockstep flight takes
+well under a second of wall time on a fast host and many seconds on a loaded one, so "0.3 s after
+take-off" was mid-flight on one host and after the landing on another. `OnEnter` (an engine
+observer) acts at the tick the engine enters a state of the mission (engine time is the vehicle's
+time in lockstep); `Proxy.at_vehicle_ms` acts when the vehicle's own clock (time_boot_ms of its
+ATTITUDE) passes a time counted from its "Takeoff to" message, for an `esm run` in another
+process."""
 
 from __future__ import annotations
 
@@ -13,18 +22,17 @@ import socket
 import subprocess
 import sys
 import threading
-import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).parent.parent.parent
 SPEEDUP = 100.0  # lockstep flights run as fast as the two processes take turns; the cap rarely binds
-#: faults are injected a wall-clock moment after take-off; a vehicle capped at 4 x real time puts
-#: that moment inside the flight on any host (0.3 s of wall is at most 1.2 s of a >= 4 s flight),
-#: where a lockstep flight at full speed may be over by then
-FAULT_SPEEDUP = 4.0
+#: a free-running (not lockstep) vehicle's speed: one the rig can follow on a loaded host
+FREE_SPEEDUP = 4.0
 
 
 def sigint_default() -> None:
@@ -91,30 +99,84 @@ def write_profile(folder: Path, port: int, name: str = "mavlink-test", **changes
     return path
 
 
+_ATTITUDE, _STATUSTEXT = 30, 253  # MAVLink message ids
+
+
 class Proxy:
-    """A TCP relay 127.0.0.1:port -> the vehicle that can drop everything for a while (`cut`)."""
+    """A TCP relay 127.0.0.1:port -> the vehicle that can drop everything both ways (`cut` until
+    `restore`), and that reads the vehicle's clock from the frames it relays (`vehicle_ms`: the
+    latest ATTITUDE's time_boot_ms; `takeoff_ms`: the vehicle's time at its "Takeoff to") so a
+    test can act at a moment of the flight (`at_vehicle_ms`). A connection the vehicle refuses
+    (it is restarting) is closed: the rig connects again."""
 
     def __init__(self, target_port: int):
         self.server = socket.create_server(("127.0.0.1", 0))
         self.port = self.server.getsockname()[1]
         self.target = target_port
-        self.cut_until = 0.0
+        self.cutting = False
+        self.vehicle_ms = -1
+        self.takeoff_ms: int | None = None
+        self._frames = bytearray()  # the vehicle's stream not yet walked (a frame split across reads)
+        self._due: list[tuple[int, Callable[[], None]]] = []
         self.running = True
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
-    def cut(self, seconds: float) -> None:
-        self.cut_until = time.perf_counter() + seconds
+    def cut(self) -> None:
+        """From now on nothing reaches either side (the connections stay open)."""
+        self.cutting = True
+
+    def restore(self) -> None:
+        self.cutting = False
+
+    def at_vehicle_ms(self, after_takeoff_ms: int, action: Callable[[], None]) -> None:
+        """Run `action` (on the relay's thread, before the frame that passed the time is relayed)
+        once the vehicle's clock passes `after_takeoff_ms` after its "Takeoff to"."""
+        self._due.append((after_takeoff_ms, action))
+
+    def _walk(self, data: bytes) -> None:
+        """The vehicle's clock and take-off from its MAVLink 2 frames (unsigned, as the tests fly)."""
+        buf = self._frames
+        buf += data
+        i = 0
+        while len(buf) - i >= 12:
+            if buf[i] != 0xFD:
+                i += 1
+                continue
+            end = i + 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+            if end > len(buf):
+                break
+            msg_id = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+            payload = bytes(buf[i + 10:i + 10 + buf[i + 1]]) + bytes(51)  # MAVLink 2 cuts trailing zeros
+            if msg_id == _ATTITUDE:
+                self.vehicle_ms = int.from_bytes(payload[:4], "little")
+            elif msg_id == _STATUSTEXT and payload[1:11] == b"Takeoff to" and self.takeoff_ms is None:
+                self.takeoff_ms = max(self.vehicle_ms, 0)
+            i = end
+        del buf[:i]
+        while self._due and self.takeoff_ms is not None:
+            after, action = self._due[0]
+            if self.vehicle_ms < self.takeoff_ms + after:
+                break
+            self._due.pop(0)
+            action()
 
     def _run(self) -> None:
         pairs: dict[socket.socket, socket.socket] = {}
+        upstreams: set[socket.socket] = set()
         while self.running:
             readable, _, _ = select.select([self.server, *pairs], [], [], 0.05)
             for s in readable:
                 if s is self.server:
                     client, _ = self.server.accept()
-                    upstream = socket.create_connection(("127.0.0.1", self.target))
+                    try:
+                        upstream = socket.create_connection(("127.0.0.1", self.target))
+                    except OSError:
+                        client.close()
+                        continue
                     pairs[client], pairs[upstream] = upstream, client
+                    upstreams.add(upstream)
+                    self._frames.clear()
                     continue
                 try:
                     data = s.recv(65536)
@@ -125,9 +187,12 @@ class Proxy:
                     for x in (s, other):
                         if x is not None:
                             pairs.pop(x, None)
+                            upstreams.discard(x)
                             x.close()
                     continue
-                if time.perf_counter() >= self.cut_until:
+                if s in upstreams:
+                    self._walk(data)
+                if not self.cutting:
                     with contextlib.suppress(OSError):
                         other.sendall(data)
         for s in pairs:
@@ -137,6 +202,32 @@ class Proxy:
     def stop(self) -> None:
         self.running = False
         self.thread.join(2)
+
+
+class OnEnter:
+    """An engine observer (`esm.engine.observer.Observer`) that runs `action` once, at the tick the
+    vehicle enters the mission state `path` (e.g. "flight/legs/leg2"): a moment of the flight,
+    the same on any host. `t_s` is the engine's time then (None until it fired)."""
+
+    vehicles = np.zeros(0, dtype=np.int64)  # no samples: state entries only
+
+    def __init__(self, path: str, action: Callable[[], None]):
+        self.path, self.action = path, action
+        self.t_s: float | None = None
+
+    def on_start(self, engine: Any) -> None:
+        pass
+
+    def on_samples(self, engine: Any, t_s: np.ndarray, values: np.ndarray, truth: np.ndarray | None) -> None:
+        pass
+
+    def on_enter(self, engine: Any, vehicle: int, path: str, t_s: float) -> None:
+        if path == self.path and self.t_s is None:
+            self.t_s = t_s
+            self.action()
+
+    def on_finish(self, engine: Any) -> None:
+        pass
 
 
 @pytest.fixture

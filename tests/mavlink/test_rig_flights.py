@@ -26,17 +26,18 @@ from esm.rigs.mavlink.autopilot import PARAM_NAMES
 from esm.rigs.mavlink.link import VehicleLink
 from esm.rigs.mavlink.pacing import CATCH_UP_TICKS
 from esm.rigs.mavlink.rig import ORIGINALS, MavlinkRig
-from tests.mavlink.conftest import FAULT_SPEEDUP, ROOT, Proxy, Vehicle, sigint_default, write_profile
+from tests.mavlink.conftest import FREE_SPEEDUP, ROOT, OnEnter, Proxy, Vehicle, sigint_default, write_profile
 
 
 def _rig(profile: Path) -> MavlinkRig:
     return MavlinkRig.from_profile(load_yaml(profile))
 
 
-def _fly(mission: Path, profile: Path, gains: np.ndarray, run_dir: Path, seed: int = 1):  # type: ignore[no-untyped-def]
+def _fly(mission: Path, profile: Path, gains: np.ndarray, run_dir: Path, seed: int = 1,  # type: ignore[no-untyped-def]
+         observers: tuple[OnEnter, ...] = ()):
     rig = _rig(profile)
     rec = run_batch(load_mission(mission), rig, 1, gains=gains[None, :], seeds=[seed],
-                    context=RunContext(run_dir))[0]
+                    context=RunContext(run_dir), observers=observers)[0]
     return rec, rig
 
 
@@ -64,7 +65,7 @@ def test_ose_end_to_end_completed_params_verified_and_restored(shared_vehicle: V
 
 def test_vehicle_clock_free_running_reads_each_ticks_own_telemetry(run_dir: Path, tmp_path: Path,
                                                                    missions: Path) -> None:
-    v = Vehicle(lockstep=False, speedup=FAULT_SPEEDUP)  # free-running: the vehicle does not wait for the rig
+    v = Vehicle(lockstep=False, speedup=FREE_SPEEDUP)  # free-running: the vehicle does not wait for the rig
     try:
         rec, rig = _fly(missions / "short.yaml", write_profile(tmp_path, v.port, lockstep="false"),
                         np.array(HAND_TUNED), run_dir)
@@ -147,25 +148,19 @@ def test_same_records_at_any_speedup(run_dir: Path, tmp_path: Path, missions: Pa
 
 
 def test_link_cut_mid_flight_is_erroneous_and_retried(run_dir: Path, tmp_path: Path, missions: Path) -> None:
-    vehicle = Vehicle(speedup=FAULT_SPEEDUP)
+    """The link cut both ways as the flight reaches its second waypoint (a moment of the flight,
+    not of the wall clock: the same on any host), and back once the rig has called the attempt
+    erroneous. The lockstep vehicle, granted nothing meanwhile, waits in the air."""
+    vehicle = Vehicle()
     proxy = Proxy(vehicle.port)
+    cut, back = OnEnter("flight/legs/leg2", proxy.cut), OnEnter("retry/settle", proxy.restore)
     try:
         profile = write_profile(tmp_path, proxy.port)
-
-        def cut_when_flying() -> None:
-            deadline = time.time() + 60
-            while time.time() < deadline:
-                if (run_dir / "rig.log").is_file() and "Takeoff to" in _log(run_dir):
-                    time.sleep(0.3)
-                    proxy.cut(1.0)
-                    return
-                time.sleep(0.02)
-
-        threading.Thread(target=cut_when_flying, daemon=True).start()
-        rec, _ = _fly(missions / "short.yaml", profile, np.array(HAND_TUNED), run_dir)
+        rec, _ = _fly(missions / "short.yaml", profile, np.array(HAND_TUNED), run_dir, observers=(cut, back))
     finally:
         proxy.stop()
         vehicle.stop()
+    assert cut.t_s is not None and back.t_s is not None and cut.t_s < back.t_s
     outcomes = [a.outcome for a in rec.attempts]
     assert outcomes[0] is Outcome.ERRONEOUS and not rec.attempts[0].scored, rec.attempts
     assert len(outcomes) >= 2 and outcomes[-1] in (Outcome.COMPLETED, Outcome.TERMINATED), rec.attempts
@@ -176,38 +171,35 @@ def test_link_cut_mid_flight_is_erroneous_and_retried(run_dir: Path, tmp_path: P
 
 def test_vehicle_restart_mid_flight_reconnects_or_fails_clearly(run_dir: Path, tmp_path: Path,
                                                                 missions: Path) -> None:
-    first = Vehicle(speedup=FAULT_SPEEDUP)
+    """The vehicle process killed as the flight reaches its second waypoint (a moment of the
+    flight, the same on any host) and a new one started on the same port."""
+    first = Vehicle()
     port = first.port
     box: dict[str, Vehicle] = {}
 
-    def restart_when_flying() -> None:
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            if (run_dir / "rig.log").is_file() and "Takeoff to" in _log(run_dir):
-                time.sleep(0.2)
-                first.proc.kill()
-                first.proc.wait()
-                box["second"] = Vehicle(port=port, speedup=FAULT_SPEEDUP)
-                return
-            time.sleep(0.02)
+    def restart() -> None:  # on the engine's thread, at that tick: the rig reads no further meanwhile
+        first.proc.kill()
+        first.proc.wait()
+        box["second"] = Vehicle(port=port)
 
-    thread = threading.Thread(target=restart_when_flying, daemon=True)
-    thread.start()
+    kill = OnEnter("flight/legs/leg2", restart)
     try:
-        rec, _ = _fly(missions / "short.yaml", write_profile(tmp_path, port), np.array(HAND_TUNED), run_dir)
+        rec, _ = _fly(missions / "short.yaml", write_profile(tmp_path, port), np.array(HAND_TUNED), run_dir,
+                      observers=(kill,))
     finally:
-        thread.join(30)
         first.stop()
         if "second" in box:
             box["second"].stop()
+    assert kill.t_s is not None
     assert rec.attempts[0].outcome is Outcome.ERRONEOUS  # the link went down with the vehicle
     assert any(name == "link_lost" for _, name in rec.events)
     log = _log(run_dir)
-    if rec.final_state == "done":  # reconnected: gains re-loaded into the new vehicle, flown again
-        assert "rebooted" in log and "re-loading the candidate's gains" in log
-        assert rec.attempts[-1].outcome in (Outcome.COMPLETED, Outcome.TERMINATED)
-    else:
-        assert rec.final_state == "gave_up"
+    # the new vehicle listens before the rig's next tick: it reconnects, writes the candidate's
+    # gains into the new vehicle and flies the attempt again (a rig that cannot reconnect ends
+    # the candidate `gave_up` after the mission's timeouts instead)
+    assert rec.final_state == "done", (rec.attempts, log[-2000:])
+    assert "rebooted" in log and "re-loading the candidate's gains" in log
+    assert rec.attempts[-1].outcome in (Outcome.COMPLETED, Outcome.TERMINATED)
 
 
 class _ReadLostToCtrlC(VehicleLink):
@@ -262,9 +254,10 @@ def test_ctrl_c_mid_flight_lands_disarms_and_restores(tmp_path: Path, sig: int, 
                                                       again: int | None) -> None:
     """Ctrl-C (exit 130) or SIGTERM (the esm command's handler: exit 143, not the rig's own); a
     second signal while the rig lands the vehicle is held until it is safe (`held_signals`). The
-    mission is the 60 s OSE flight, so that the signal, 0.3 s after take-off, comes mid-flight
-    however fast the lockstep vehicle runs (short.yaml's whole flight took 0.8 s of wall time)."""
-    vehicle = Vehicle(speedup=FAULT_SPEEDUP)
+    signal comes 1 s of the vehicle's time after its take-off (read from the relayed stream by
+    `Proxy`): mid-flight however fast the host runs the lockstep flight (it was 0.3 s of wall
+    time after "Takeoff to" in the log, after the landing once the flight took 0.8 s)."""
+    vehicle = Vehicle()
     try:
         _ctrl_c_mid_flight(vehicle, tmp_path, ROOT / "missions" / "ose.yaml", sig, code, again)
     finally:
@@ -273,7 +266,16 @@ def test_ctrl_c_mid_flight_lands_disarms_and_restores(tmp_path: Path, sig: int, 
 
 def _ctrl_c_mid_flight(vehicle: Vehicle, tmp_path: Path, mission: Path, sig: int, code: int,
                        again: int | None = None) -> None:
-    profile = write_profile(tmp_path / "rigs", vehicle.port)
+    proxy = Proxy(vehicle.port)
+    try:
+        _interrupt_mid_flight(vehicle, proxy, tmp_path, mission, sig, code, again)
+    finally:
+        proxy.stop()
+
+
+def _interrupt_mid_flight(vehicle: Vehicle, proxy: Proxy, tmp_path: Path, mission: Path, sig: int, code: int,
+                          again: int | None) -> None:
+    profile = write_profile(tmp_path / "rigs", proxy.port)
     gains_file = tmp_path / "gains.yaml"
     changed = dict(gains_to_dict(HAND_TUNED), roll_P=600.0, h_I=300.0)
     gains_file.write_text("".join(f"{k}: {v}\n" for k, v in changed.items()))
@@ -282,14 +284,19 @@ def _ctrl_c_mid_flight(vehicle: Vehicle, tmp_path: Path, mission: Path, sig: int
     proc = subprocess.Popen([str(esm), "run", str(mission), "--rig",
                              str(profile), "--gains", str(gains_file)], env=env, cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
+    sent = threading.Event()
+
+    def interrupt() -> None:
+        proc.send_signal(sig)
+        sent.set()
+
+    proxy.at_vehicle_ms(1000, interrupt)
     deadline = time.time() + 60
-    run_dir = tmp_path / "missing"  # outside an experiment the rig picks runs/<profile>-<time> in its cwd
-    while time.time() < deadline and not ((run_dir / "rig.log").is_file() and "Takeoff to" in _log(run_dir)):
-        found = sorted((tmp_path / "runs").glob("mavlink-test-*"))
-        run_dir = found[0] if found else run_dir
-        time.sleep(0.02)
-    time.sleep(0.3)
-    proc.send_signal(sig)
+    if not sent.wait(60):
+        proc.kill()
+        raise AssertionError(f"no take-off within 60 s:\n{proc.communicate()[1][-3000:]}")
+    found = sorted((tmp_path / "runs").glob("mavlink-test-*"))  # outside an experiment: runs/<profile>-<time>
+    run_dir = found[0] if found else tmp_path / "missing"
     if again is not None:  # while the rig makes the vehicle safe
         while time.time() < deadline and "termination" not in _log(run_dir) and "Mode LAND" not in _log(run_dir):
             time.sleep(0.005)
@@ -309,6 +316,7 @@ def _ctrl_c_mid_flight(vehicle: Vehicle, tmp_path: Path, mission: Path, sig: int
     assert proc.returncode in ((code, 128 + again) if again is not None else (code,)), err[-2000:]
     log = _log(run_dir)
     assert "loaded PID_RLL_P=600" in log and "restored the original parameters" in log
+    assert "STATUSTEXT [6] Mode LAND" in log  # the signal came in the air: the rig landed the vehicle
     if again is not None and f"signal {signal.Signals(again).name} held" in log:  # it came during the landing
         assert proc.returncode == code, err[-2000:]  # held, and not delivered after abort(): the first one's code
     _assert_safe_and_restored(vehicle.port, run_dir, ("PID_RLL_P", "PID_H_I"))

@@ -6,8 +6,6 @@ and the profile section's keys and errors."""
 from __future__ import annotations
 
 import re
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +25,7 @@ from esm.signals import INDEX, N_SIGNALS
 from esm.tracking.calibration import CameraCalibration
 from esm.tracking.render import Renderer
 from esm.tracking.sources import write_video
-from tests.mavlink.conftest import FAULT_SPEEDUP, ROOT, Vehicle, write_profile
+from tests.mavlink.conftest import ROOT, OnEnter, Vehicle, write_profile
 
 
 def _summary(v: Vehicle) -> dict[str, float]:
@@ -66,27 +64,21 @@ def test_flight_on_the_rendered_camera_reaches_the_vehicle(run_dir: Path, tmp_pa
 
 
 def test_occlusion_mid_flight_is_erroneous_and_retried(run_dir: Path, tmp_path: Path, missions: Path) -> None:
-    v = Vehicle("--vision", speedup=FAULT_SPEEDUP)  # the occlusion is timed by the wall clock
+    v = Vehicle("--vision")
     try:
         profile = write_profile(tmp_path, v.port,
                                 vision_position="{source: rendered, lost_after_frames: 5, recover_after_frames: 4}")
         rig = MavlinkRig.from_profile(load_yaml(profile))
-
-        def hide_when_flying() -> None:
-            deadline = time.time() + 90
-            while time.time() < deadline:
-                log = run_dir / "rig.log"
-                if log.is_file() and "Takeoff to" in log.read_text() and rig.vision is not None:
-                    time.sleep(0.3)
-                    rig.vision.occlude(0.6)
-                    return
-                time.sleep(0.02)
-
-        threading.Thread(target=hide_when_flying, daemon=True).start()
+        assert rig.vision is not None
+        vision = rig.vision
+        # 0.6 s of the vehicle's time from the tick the flight reaches its second waypoint: a
+        # moment of the flight, the same on any host (not a wall-clock moment after take-off)
+        hide = OnEnter("flight/legs/leg2", lambda: vision.occlude(0.6))
         rec = run_batch(load_mission(missions / "short.yaml"), rig, 1, gains=np.array(HAND_TUNED)[None], seeds=[1],
-                        context=RunContext(run_dir))[0]
+                        context=RunContext(run_dir), observers=(hide,))[0]
     finally:
         got = _summary(v)
+    assert hide.t_s is not None
     # the default 60 Hz although frames fall on the 4 ms tick grid (16 or 20 ms apart)
     assert got["rate_hz"] == pytest.approx(60.0, abs=0.5)
     outcomes = [a.outcome for a in rec.attempts]
