@@ -169,7 +169,7 @@ def test_link_cut_mid_flight_is_erroneous_and_retried(run_dir: Path, tmp_path: P
     assert "event link_lost" in _log(run_dir)
 
 
-def test_vehicle_restart_mid_flight_reconnects_or_fails_clearly(run_dir: Path, tmp_path: Path,
+def test_vehicle_restart_mid_flight_reconnects_and_flies_again(run_dir: Path, tmp_path: Path,
                                                                 missions: Path) -> None:
     """The vehicle process killed as the flight reaches its second waypoint (a moment of the
     flight, the same on any host) and a new one started on the same port."""
