@@ -30,6 +30,8 @@ Life cycle: `SimAutopilot(rig, seed)` -> per tick `tick()`; for every message re
 from __future__ import annotations
 
 import math
+import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -59,6 +61,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_SIM_STATE: 0.0,  # the simulator's truth (SITL's message): for a rendered camera
 }
 _STREAMABLE = frozenset(DEFAULT_RATES_HZ)
+#: SIM_SEED takes 0 .. 2^24 - 1 (integers a float32 parameter holds exactly; the rig sends seed mod 2^24)
+SEED_LIMIT = 1 << 24
 _EKF_GOOD = (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_HORIZ | mav.EKF_VELOCITY_VERT | mav.EKF_POS_HORIZ_REL
              | mav.EKF_POS_VERT_ABS | mav.EKF_POS_VERT_AGL | mav.EKF_PRED_POS_HORIZ_REL)
 _EKF_NO_POSITION = (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_VERT | mav.EKF_POS_VERT_ABS | mav.EKF_POS_VERT_AGL
@@ -86,7 +90,7 @@ class SimAutopilot:
         self.extnav = ExternalNav(rig)  # EK3_SRC1_POSXY = 6: VISION_POSITION_ESTIMATE is the position
         self.params: dict[str, float] = {n: float(np.float32(v)) for n, v in zip(  # float32, as on the wire
             PARAM_NAMES, HAND_TUNED if gains is None else gains, strict=True)}
-        self.params.update({"SIM_SEED": float(seed % (1 << 24)), "SIM_TETHER_LEN": 0.22, "SIM_TETHER_OFS": 0.08,
+        self.params.update({"SIM_SEED": float(seed % SEED_LIMIT), "SIM_TETHER_LEN": 0.22, "SIM_TETHER_OFS": 0.08,
                             "DISARM_DELAY": 10.0,
                             "FS_GCS_TIMEOUT": 5.0, "LAND_DISARM_S": 0.5, "EK3_SRC1_POSXY": float(posxy_source)})
         self._order = list(self.params)
@@ -105,6 +109,8 @@ class SimAutopilot:
         self._last_gcs = -(1 << 40)
         self._failsafe = False
         self.outbox: list[Any] = []
+        self.bad_messages = 0  # messages a handler raised on (logged, answered, ignored: `handle`)
+        self.log: Callable[[str], None] = _stderr
         self._intervals = {m: self._ticks_for(hz) for m, hz in DEFAULT_RATES_HZ.items()}
         self._pidsat, self._pidsat_at = math.nan, 0  # PIDSAT as last sent, and when (ticks)
         self._refresh = self._ticks_for(1.0)
@@ -257,6 +263,23 @@ class SimAutopilot:
 
     # ------------------------------------------------------------------ messages from a GCS
     def handle(self, msg: Any) -> None:
+        """Act on one message from a ground station. A message the vehicle cannot act on never stops
+        it: whatever it raises is logged as one line (`log`, stderr by default), counted in
+        `bad_messages`, answered with STATUSTEXT (and a COMMAND_ACK FAILED for a command), and the
+        vehicle flies on."""
+        try:
+            self._handle(msg)
+        except Exception as exc:  # one bad message is reported, never fatal
+            self.bad_messages += 1
+            kind = msg.get_type()
+            self.log(f"esm sim-vehicle: ignored a {kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()}: "
+                     f"{type(exc).__name__}: {exc}")
+            self.text(mav.MAV_SEVERITY_WARNING, f"{kind} ignored: {type(exc).__name__}")
+            if kind == "COMMAND_LONG":
+                self.outbox.append(mav.MAVLink_command_ack_message(
+                    msg.command, _FAILED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
         target = getattr(msg, "target_system", None)
         if target not in (None, 0, self.sysid):
@@ -292,12 +315,21 @@ class SimAutopilot:
             name.encode(), self.params[name], mav.MAV_PARAM_TYPE_REAL32, len(self._order), index))
 
     def _param_set(self, name: str, value: float) -> None:
-        if name not in self.params or not math.isfinite(value):
+        """Set one parameter and echo it; a refused value (not finite, SIM_SEED outside its range
+        or armed) is answered with STATUSTEXT and the current value's echo (MAVLink's parameter
+        protocol: a failed write returns the value the vehicle kept)."""
+        if name not in self.params:
             self.text(mav.MAV_SEVERITY_WARNING, f"Param set refused: {name}")
             return
+        if not math.isfinite(value):
+            self.text(mav.MAV_SEVERITY_WARNING, f"Param set refused: {name} not finite")
+            self._param_value(self._order.index(name))
+            return
         if name == "SIM_SEED":
-            if self.armed:
-                self.text(mav.MAV_SEVERITY_WARNING, "SIM_SEED: disarm first")
+            if self.armed or not 0 <= value < SEED_LIMIT:
+                self.text(mav.MAV_SEVERITY_WARNING, "SIM_SEED: disarm first" if self.armed else
+                          f"SIM_SEED: expected 0 to {SEED_LIMIT - 1}")
+                self._param_value(self._order.index(name))
                 return
             self.rig.connect(1, np.array([int(value)], dtype=np.int64))  # a fresh vehicle at the start pose
             self.commands.activity[0] = Activity.IDLE
@@ -307,17 +339,29 @@ class SimAutopilot:
             self._phase0 = self.ticks
             self._last_gcs = self.ticks
             self._pidsat = math.nan
-        self.params[name] = float(np.float32(value))  # parameters are float32 on the wire
-        self._apply_params()
+        before, self.params[name] = self.params[name], float(np.float32(value))  # float32 on the wire
+        try:
+            self._apply_params()
+        except ValueError as exc:  # a value the simulator cannot take (e.g. SIM_TETHER_LEN)
+            self.params[name] = before
+            self._apply_params()
+            self.text(mav.MAV_SEVERITY_WARNING, f"Param set refused: {name}: {exc}")
         self._param_value(self._order.index(name))
 
     def _command(self, msg: Any) -> int:
+        """One COMMAND_LONG's MAV_RESULT. A parameter that is not finite (MAVLink's "unset", which
+        some ground stations send for the reserved ones) counts as unset where it is optional
+        (ARM_DISARM's force code) and makes the command DENIED where it is needed (arm or
+        disarm, the take-off altitude, a mode, a message id or interval), as ArduPilot's
+        equality tests on them do."""
         c = msg.command
         if c == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            forced = round(msg.param2) == FORCE_MAGIC
+            if not math.isfinite(msg.param1):
+                return _DENIED
+            forced = math.isfinite(msg.param2) and round(msg.param2) == FORCE_MAGIC
             return self._arm(forced) if msg.param1 >= 0.5 else self._disarm_cmd(forced)
         if c == mav.MAV_CMD_NAV_TAKEOFF:
-            if self.mode is not CopterMode.GUIDED or not self.armed:
+            if self.mode is not CopterMode.GUIDED or not self.armed or not math.isfinite(msg.param7):
                 return _DENIED
             if self.airborne_cmd:
                 return _FAILED  # ArduCopter: "already flying"
@@ -330,8 +374,10 @@ class SimAutopilot:
             self._set_mode(int(CopterMode.LAND))
             return _ACCEPTED
         if c == mav.MAV_CMD_DO_SET_MODE:
-            return _ACCEPTED if self._set_mode(int(msg.param2)) else _DENIED
+            return _ACCEPTED if math.isfinite(msg.param2) and self._set_mode(int(msg.param2)) else _DENIED
         if c == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not (math.isfinite(msg.param1) and math.isfinite(msg.param2)):
+                return _DENIED
             msg_id, interval_us = int(msg.param1), float(msg.param2)
             if msg_id not in _STREAMABLE:
                 return _UNSUPPORTED
@@ -339,6 +385,8 @@ class SimAutopilot:
             self._intervals[msg_id] = self._ticks_for(hz)
             return _ACCEPTED
         if c in (mav.MAV_CMD_REQUEST_MESSAGE, mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            if c == mav.MAV_CMD_REQUEST_MESSAGE and not math.isfinite(msg.param1):
+                return _DENIED
             msg_id = int(msg.param1) if c == mav.MAV_CMD_REQUEST_MESSAGE else mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION
             if msg_id not in _STREAMABLE | {mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION}:
                 return _UNSUPPORTED
@@ -396,10 +444,16 @@ class SimAutopilot:
             return
         sp = self.commands.setpoint[:, 0]
         mask = int(msg.type_mask)
-        if not mask & 0b111:  # position used
+        if not mask & 0b111:  # position used; one not finite: the target is ignored (ArduCopter's sanity check)
+            if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.z)):
+                return
             sp[0], sp[1], sp[2] = msg.x, msg.y, -msg.z
-        if not mask & (1 << 10):  # yaw used
+        if not mask & (1 << 10) and math.isfinite(msg.yaw):  # yaw used (not finite: keep the current one)
             sp[3] = math.remainder(msg.yaw, 2.0 * math.pi)
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
 
 
 def _param_id(raw: Any) -> str:
