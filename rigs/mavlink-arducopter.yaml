@@ -42,7 +42,10 @@ arena_origin: [0 m, 0 m, 0 m]        # EKF origin on the floor centre (set it so
 termination: land
 start_tolerance: 10 cm
 takeoff_height: 20 cm
-reset_height: 30 cm
+reset_height: 25 cm                  # inside the fence on the shortest tether: the OSE stage's 22 cm, attached
+                                     # 8 cm below the centre, less tether_margin 2 cm, reaches 28 cm above the
+                                     # start pose (was 30 cm, outside it); 25 cm keeps 3 cm for the climb's
+                                     # overshoot and stays above takeoff_height (assumed, not flown)
 geofence: {n: [-1.3 m, 1.3 m], e: [-1.3 m, 1.3 m], h: [0 m, 1.7 m]}
 tether_margin: 2 cm
 tether_params: null                  # a real tether: the operator fits the stage's tether

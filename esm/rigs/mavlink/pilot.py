@@ -6,13 +6,14 @@ vehicle reports (mode, armed, landed) with what the activity needs and sends the
 - IDLE: disarmed on the floor (disarm when landed; land first when in the air).
 - ARM: GUIDED, then arm -- refused (RigError) when the vehicle is in a mode the profile does not
   allow (a pilot took over) or is farther than `start_tolerance` from the start pose.
-- CLIMB, TRACK: NAV_TAKEOFF once (to max(setpoint h, takeoff_height)), then every tick
-  SET_POSITION_TARGET_LOCAL_NED of the fenced setpoint (`esm.rigs.mavlink.geofence`).
+- CLIMB, TRACK: NAV_TAKEOFF once (to max(setpoint h, takeoff_height), clamped into the fence
+  above where the vehicle stands), then every tick SET_POSITION_TARGET_LOCAL_NED of the fenced
+  setpoint (`esm.rigs.mavlink.geofence`).
 - LAND, and MOTORS_OFF in the air: the profile's termination action: `land` (LAND mode, the
   autopilot disarms on touchdown), `disarm` (a normal disarm, which an autopilot refuses in the
   air: then land), `kill` (forced disarm: the motors stop where the vehicle is).
 - MOTORS_OFF on the floor: disarm.
-- RESET: fly to the start pose (take off to `reset_height` if landed elsewhere), land, disarm --
+- RESET: fly to the start pose (take off to `reset_height`, fenced, if landed elsewhere), land, disarm --
   on the vehicle's original gains when it starts disarmed away from the start pose
   (`reset_with_originals`; the candidate's are loaded again before the next attempt arms; a
   vehicle already on the floor at the start pose flies nothing and keeps the candidate's gains);
@@ -76,6 +77,16 @@ class Pilot:
         x, y, z = self.rig.origin.to_ned(n, e, h)
         self.link.position_target(x, y, z, yaw)
 
+    def _takeoff_m(self, n: float, e: float, h_m: float) -> float:
+        """The NAV_TAKEOFF altitude for a climb to `h_m` from (n, e): it climbs straight up, so
+        the height is clamped into the fence above (n, e) (the fence's nearest point when no
+        height there is fenced, or the position is unknown)."""
+        span = self.rig.fence.heights_at(n, e)
+        got = min(max(h_m, span[0]), span[1]) if span is not None else self.rig.fence.clamp(n, e, h_m)[2]
+        if got != h_m:
+            self.rig.log(f"take-off to {h_m:.3f} m: {got:.3f} m, the geofence's limit")
+        return got
+
     def _mode(self, mode: CopterMode) -> bool:
         if self.link.mode is mode:
             return True
@@ -119,7 +130,7 @@ class Pilot:
             assert setpoint is not None
             if not self._takeoff:
                 if link.mode is CopterMode.GUIDED and self._due("takeoff"):
-                    alt = max(float(setpoint[2]), self.profile.takeoff_height)
+                    alt = self._takeoff_m(n, e, max(float(setpoint[2]), self.profile.takeoff_height))
                     link.command_nowait(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
                 if link.acks.get(mav.MAV_CMD_NAV_TAKEOFF) == mav.MAV_RESULT_ACCEPTED:
                     self._takeoff = True
@@ -196,7 +207,7 @@ class Pilot:
                 if self._mode(CopterMode.GUIDED) and self._due("arm"):
                     link.arm()
             elif self._mode(CopterMode.GUIDED) and self._due("takeoff"):
-                link.command_nowait(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, p.reset_height)
+                link.command_nowait(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, self._takeoff_m(n, e, p.reset_height))
             if link.acks.get(mav.MAV_CMD_NAV_TAKEOFF) == mav.MAV_RESULT_ACCEPTED:
                 phase = "goto"
         if phase == "goto":

@@ -23,10 +23,12 @@ Keys (units written out, as in every profile; `MavlinkProfile` below is the auth
   termination       what the rig does when the mission stops a flight: land | disarm | kill
   start_tolerance   how far from the start pose the rig still arms (and reset ends)
   takeoff_height, reset_height      heights of the take-off command and of the reset flight
+                    (inside the geofence above the start pose on every stage's tether: checked
+                    at configure_stage; a take-off elsewhere is clamped into the fence)
   reset_with_originals  the reset flight uses the vehicle's original gains (a candidate that
                     just failed may not fly it back); the candidate's are re-loaded before it arms
-  geofence          n, e, h ranges no setpoint may leave; tether_margin: setpoints stay this
-                    far inside the tether's reach
+  geofence          n, e, h ranges no setpoint may leave; tether_margin (>= 0): setpoints stay
+                    this far inside the tether's reach (box and reach must meet on each stage)
   tether_params     optional vehicle parameters for the tether length / attachment (the sim
                     vehicle's SIM_TETHER_LEN / SIM_TETHER_OFS); without them the operator fits it
   saturation_value  NAMED_VALUE_FLOAT name carrying the saturated-PID-output count (f_l), or none
@@ -217,6 +219,14 @@ class MavlinkProfile(_M):
     allowed_modes: tuple[str, ...] = ("STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "LAND")
     vision_position: VisionProfile | None = None  # esm.rigs.mavlink.vision: VISION_POSITION_ESTIMATE forwarding
     tunables: list[Tunable]
+
+    @field_validator("tether_margin")
+    @classmethod
+    def _margin(cls, value: float) -> float:
+        if not value >= 0.0:
+            raise ValueError(f"expected a length >= 0 (setpoints stay this far inside the tether's reach; a negative "
+                             f"margin would move them beyond it), got {value:g} m")
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> MavlinkProfile:

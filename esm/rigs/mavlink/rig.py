@@ -71,6 +71,7 @@ class MavlinkRig:
     def __init__(self, profile: MavlinkProfile, profile_path: Path | None = None, where: Any = None):
         self.profile = profile
         self.name = profile.name
+        self._at: Any = where or (lambda path: None)  # a profile key's file:line:column (located errors)
         base = profile_path.parent if profile_path is not None else Path.cwd()
         key_file = profile.signing_key_file
         self._key_path = (base / key_file) if key_file and not Path(key_file).is_absolute() else (
@@ -79,8 +80,7 @@ class MavlinkRig:
             try:
                 read_signing_key(self._key_path)  # read again at connect; the key is kept nowhere
             except ValueError as exc:
-                at = where or (lambda path: None)
-                raise EsmError(Problem(at(["signing_key_file"]), "signing_key_file", str(exc))) from None
+                raise EsmError(Problem(self._at(["signing_key_file"]), "signing_key_file", str(exc))) from None
         self.capabilities = RigCapabilities(max_batch=1, realtime=True, self_paced=True,  # esm.rigs.mavlink.pacing
                                             events=("tracking_lost", "link_lost", "reset_done"))
         self.origin = ArenaOrigin(*profile.arena_origin)
@@ -207,6 +207,7 @@ class MavlinkRig:
         components(*([0.0] * 12), self.table)  # compiled or loaded now, not at the first scored tick
         self.tether_m, self.attach_m = float(tether_length_m), float(attach_below_centre_m)
         self.fence = self._fence()
+        self._check_heights()
         tp = self.profile.tether_params
         if tp is not None and self.link is not None:
             self._require_disarmed("set the tether parameters")
@@ -217,8 +218,30 @@ class MavlinkRig:
             self.log(f"stage tether {self.tether_m:.3f} m: the operator fits it (no tether_params in the profile)")
 
     def _fence(self) -> Fence:
+        """The profile's box and margin around this stage's tether; a located error when they
+        leave no point to fly to (`esm.rigs.mavlink.geofence`)."""
         g = self.profile.geofence
-        return Fence(g.n, g.e, g.h, self.tether_m, self.attach_m, self.profile.tether_margin)
+        try:
+            return Fence(g.n, g.e, g.h, self.tether_m, self.attach_m, self.profile.tether_margin)
+        except ValueError as exc:
+            raise EsmError(Problem(self._at(["geofence"]), "geofence", f"{exc} on this stage's tether")) from None
+
+    def _check_heights(self) -> None:
+        """takeoff_height and reset_height lie in the fence above the start pose (the floor centre),
+        on this stage's tether: a located error before anything flies, not a take-off the fence
+        would have to cut short."""
+        span = self.fence.heights_at(0.0, 0.0)
+        problems = []
+        for key in ("takeoff_height", "reset_height"):
+            h_m = float(getattr(self.profile, key))
+            if span is None or not span[0] <= h_m <= span[1]:
+                allowed = "none" if span is None else f"{span[0]:.3g} m to {span[1]:.3g} m"
+                problems.append(Problem(self._at([key]), key, (
+                    f"{h_m:.3g} m is outside the geofence above the start pose on this stage's tether "
+                    f"({self.tether_m:g} m, attached {self.attach_m:g} m below the centre, tether_margin "
+                    f"{self.profile.tether_margin:g} m): expected a height from {allowed}")))
+        if problems:
+            raise EsmError(problems)
 
     def load(self, vehicles: np.ndarray, gains: np.ndarray) -> None:
         gains = np.asarray(gains, dtype=np.float64).reshape(-1)
