@@ -1,6 +1,8 @@
 """The ground-station end of the link: one pymavlink `mavutil` connection to one vehicle.
 
-`VehicleLink` keeps what the vehicle last said (telemetry by message type with its wall-clock
+`VehicleLink` keeps what the vehicle's autopilot last said (only messages from the profile's
+system and component id: a gimbal or companion computer on the same system is ignored, as its
+clock and heartbeat are not the autopilot's) (telemetry by message type with its wall-clock
 arrival, the vehicle's clock from `time_boot_ms`, mode and armed state from HEARTBEAT, every
 STATUSTEXT), sends the GCS heartbeat (1 Hz of wall time, and at least once per second of vehicle
 time so that a sped-up vehicle's GCS failsafe does not fire), and offers the blocking exchanges
@@ -88,6 +90,9 @@ class VehicleLink:
         self.sent = 0
         self._asked: dict[int, float] = {}  # command -> what it asked for (mode / armed), for its ACK
         self._out = _Buffer()
+        #: components of the vehicle's system heard besides the autopilot's (`compid`): ignored
+        self.other_components: set[int] = set()
+        self.unsigned_rejected = 0  # unsigned frames dropped because we sign (`signing_problem`)
         #: called after every read (`pump`): the vision forwarder sends what its camera has seen
         self.on_pump: Callable[[], None] | None = None
 
@@ -101,10 +106,18 @@ class VehicleLink:
                 self.pump(0.05)
                 if self.heartbeat_at > 0:
                     return
+                problem = self.signing_problem() if self._key is not None else None
+                if problem is not None:  # at once: every message fails the check, waiting changes nothing
+                    raise RigError(problem, rig=self.rig_name, hint="the profile's signing_key_file must hold "
+                                   "the key the vehicle was set up with")
             if time.perf_counter() > deadline:
                 what = "no heartbeat" if not self._dead else "cannot connect"
-                raise RigError(f"{what} from system {self.sysid} on {self.connection} within {timeout_s:g} s",
-                               rig=self.rig_name, hint="is the vehicle (or esm sim-vehicle) running there?")
+                others = ", ".join(str(c) for c in sorted(self.other_components))
+                raise RigError(f"{what} from system {self.sysid} component {self.compid} on {self.connection} "
+                               f"within {timeout_s:g} s", rig=self.rig_name,
+                               hint=f"system {self.sysid} talks from component {others}: set the profile's "
+                                    "component_id to the autopilot's" if others else
+                               "is the vehicle (or esm sim-vehicle) running there?")
             time.sleep(0.05)
 
     def _try_open(self) -> None:
@@ -129,6 +142,7 @@ class VehicleLink:
         speed_up(conn.mav)  # the tick's messages through the faster codec (esm.rigs.mavlink.codec)
         self.conn = conn
         self._dead = False
+        self.unsigned_rejected = 0  # counted per connection, as pymavlink's signing counters
         self.opens += 1
         self.permit_ms = -1.0  # a vehicle withdraws what an earlier connection granted and it has not run
         self._hb_wall = 0.0
@@ -136,6 +150,26 @@ class VehicleLink:
         # the vehicle's clock at once (a paused lockstep vehicle streams nothing): reveals a reboot
         self.send(lambda m: m.command_long_send(self.sysid, self.compid, mav.MAV_CMD_REQUEST_MESSAGE, 0,
                                                 float(mav.MAVLINK_MSG_ID_ATTITUDE), 0, 0, 0, 0, 0, 0))
+
+    def signing_problem(self) -> str | None:
+        """What pymavlink's signing counters of this connection say is wrong, if anything: the
+        vehicle signs and we have no key; its signatures fail our key; it does not sign and we
+        reject its unsigned messages (None while any signed message has passed the check)."""
+        if self.conn is None:
+            return None
+        sig = self.conn.mav.signing
+        if self._key is None:
+            return ("the vehicle signs its messages (MAVLink 2 signing) and does not answer unsigned ones: "
+                    "set signing_key_file in the profile to its key") if sig.sig_count else None
+        if sig.goodsig_count:
+            return None
+        if sig.badsig_count:
+            return (f"wrong signing key: {sig.badsig_count} signed messages from the vehicle failed the check with "
+                    "the key of signing_key_file (or the vehicle's signing clock is over a minute behind ours)")
+        if self.unsigned_rejected:
+            return (f"the vehicle does not sign its messages ({self.unsigned_rejected} unsigned ones rejected): "
+                    "set up signing on it, or remove signing_key_file from the profile")
+        return None
 
     def _on_eof(self) -> None:
         self._dead = True
@@ -220,7 +254,12 @@ class VehicleLink:
                 break
             for msg in self.conn.mav.parse_buffer(data) or ():
                 n += 1
-                if msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == self.sysid:
+                if msg.get_type() == "BAD_DATA":
+                    self._bad_data(msg)
+                elif msg.get_srcSystem() == self.sysid:
+                    if msg.get_srcComponent() != self.compid:  # a gimbal, a companion: not the autopilot
+                        self._other_component(msg.get_srcComponent())
+                        continue
                     t_ms = getattr(msg, "time_boot_ms", None)
                     if t_ms is not None:
                         self.newest_ms = t_ms if t_ms + 1000 < self.newest_ms else max(self.newest_ms, t_ms)
@@ -229,6 +268,18 @@ class VehicleLink:
                 break
         self.received += n
         return n
+
+    def _bad_data(self, msg: Any) -> None:
+        """Count the unsigned MAVLink 2 frames our key rejected (pymavlink counts only signed ones)."""
+        data = msg.data
+        if msg.reason == "Invalid signature" and len(data) > 2 and data[0] == 0xFD and not data[2] & 1:
+            self.unsigned_rejected += 1
+
+    def _other_component(self, compid: int) -> None:
+        if compid not in self.other_components:
+            self.other_components.add(compid)
+            self.log(f"ignoring messages from component {compid} of system {self.sysid} (the autopilot is "
+                     f"component {self.compid})")
 
     def _after_read(self) -> None:
         self._gcs_heartbeat()

@@ -4,7 +4,9 @@ Keys (units written out, as in every profile; `MavlinkProfile` below is the auth
   connection        pymavlink connection string (`tcp:127.0.0.1:5760`, `udpin:0.0.0.0:14550`,
                     `/dev/ttyACM0,115200`); loopback by default
   mavlink           2 (MAVLink 2 only: signing and the messages used need it)
-  system_id, component_id           the vehicle's ids; gcs_system_id / gcs_component_id ours
+  system_id, component_id           the vehicle's ids (the autopilot's component: messages from
+                    any other component of the system are ignored); gcs_system_id /
+                    gcs_component_id ours
   signing_key_file  optional file with the MAVLink 2 signing key (never printed or logged)
   clock             `realtime` (the mission's control rate on the wall clock) or `vehicle`
                     (ticks follow the vehicle's time_boot_ms: a sped-up SITL runs faster)
@@ -195,7 +197,7 @@ class MavlinkProfile(_M):
                          f"device with its baud rate (/dev/ttyACM0,115200; COM3,57600), got {value!r}")
 
     system_id: int = Field(default=1, ge=1, le=255)
-    component_id: int = Field(default=1, ge=0, le=255)
+    component_id: int = Field(default=1, ge=1, le=255)  # 0 is MAVLink's broadcast, never a sender
     gcs_system_id: int = Field(default=255, ge=1, le=255)
     gcs_component_id: int = Field(default=190, ge=0, le=255)
     signing_key_file: str | None = None

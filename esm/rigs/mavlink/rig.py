@@ -159,6 +159,7 @@ class MavlinkRig:
         self._aborted = False
         self._install_sigterm()
         self.link.open(p.link.connect_timeout)
+        self._check_signing()
         raw = self.link.request_version(p.params.timeout)
         self.version = FirmwareVersion.decode(raw) if raw is not None else None
         self.log(f"autopilot version {self.version}")
@@ -188,6 +189,19 @@ class MavlinkRig:
             self._require_disarmed("restart the simulated vehicle from its seed")
             self._set_param(p.seed_param, float(self._seeds[0] % (1 << 24)))
             self.link.request_heartbeat(p.params.timeout)  # its mode after the restart
+
+    def _check_signing(self) -> None:
+        """A vehicle heard signing while the profile has no key: one request, and when it goes
+        unanswered (the vehicle ignores unsigned messages) a RigError that says so -- not the
+        parameter reads' timeouts, then a missing parameter (`VehicleLink.signing_problem`)."""
+        assert self.link is not None
+        problem = self.link.signing_problem()
+        if problem is None or self._key_path is not None:
+            return
+        if self.link.command(mav.MAV_CMD_REQUEST_MESSAGE, float(mav.MAVLINK_MSG_ID_HEARTBEAT),
+                             timeout_s=self.profile.params.timeout, retries=0) is None:
+            raise RigError(problem, rig=self.name, hint="MAVLink 2 signing: the key is a 32-byte file, 64 hex "
+                                                        "digits or a passphrase (docs/real-vehicles.md)")
 
     def set_run_context(self, context: RunContext) -> None:
         """Keep the saved originals and `rig.log` in the run's folder (`esm.rigs.base.RunFolderRig`)."""
