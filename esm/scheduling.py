@@ -125,6 +125,37 @@ def _libc() -> Any:
     return ctypes.CDLL(None, use_errno=True)
 
 
+class ThreadSchedStat:
+    """The calling thread's scheduler accounting (/proc/thread-self/schedstat, opened once; ~1 µs
+    a read): `read()` -> (time on a CPU, time runnable but waiting for one) [s] so far. The
+    second says whether a late tick was *preempted* -- the OS ran something else first, what a
+    real-time policy removes -- or woke late without waiting (the timer reached it late: on a VM,
+    the virtual CPU was not running). (0, 0) where the file is missing (schedstats off, not Linux)."""
+
+    def __init__(self) -> None:
+        try:
+            self._fd: int | None = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
+        except OSError:
+            self._fd = None
+
+    def read(self) -> tuple[float, float]:
+        if self._fd is None:
+            return 0.0, 0.0
+        try:
+            run_ns, wait_ns = os.pread(self._fd, 96, 0).split()[:2]
+            return int(run_ns) * 1e-9, int(wait_ns) * 1e-9
+        except (OSError, ValueError):
+            return 0.0, 0.0
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __del__(self) -> None:
+        self.close()
+
+
 def memory_locked_kb() -> int:
     """This process's locked memory [kB] (`VmLck` of /proc/self/status; 0 where unknown)."""
     try:

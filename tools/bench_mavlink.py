@@ -128,7 +128,7 @@ def host_baseline(ticks: int, dt_s: float, sched: str | None = None) -> dict[str
         link.close()
     st = pacer.stats()
     return {"ticks": int(st["ticks"]), "deadline_misses": int(st["deadline_misses"]),
-            "overruns": int(st["overruns"]), "late_wakeups": int(st["late_wakeups"]),
+            "overruns": int(st["overruns"]), "late_wakeups": int(st["late_wakeups"]), "preempted": int(st["preempted"]),
             "jitter_p99_ms": round(st["jitter_p99_ms"], 3), "max_late_ms": round(st["max_late_ms"], 2),
             "steal_ms": round(steal_ms() - steal0), "scheduling": st["scheduling"]}
 
@@ -168,6 +168,7 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
     if realtime:
         out.update(overruns=int(stats["overruns"]), overrun_ticks=stats["overrun_ticks"],
                    max_tick_cpu_ms=round(stats["max_tick_cpu_ms"], 2), late_wakeups=int(stats["late_wakeups"]),
+                   preempted=int(stats["preempted"]),
                    max_late_ms=round(stats["max_late_ms"], 2), steal_ms=round(stolen),
                    scheduling=stats["scheduling"], slowest_ticks=stats["slowest_ticks"],
                    host_baseline=host_baseline(int(stats["ticks"]), dt_s, sched))

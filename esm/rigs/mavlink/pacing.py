@@ -39,8 +39,8 @@ host, and a flight's records do not depend on how fast either process runs. A ti
 ATTITUDE sample is not newer than the previous tick's is a *stale sample*.
 
 To find what a slow tick did, `realtime` keeps the `SLOWEST_TICKS` ticks that used the most CPU
-(`slowest_ticks`: tick, CPU ms, how late the next start was, and the rig's `label` -- the engine
-activity of the tick), and the stats say which scheduling the loop ran under (`scheduling`,
+(`slowest_ticks`: tick, CPU ms, run-queue wait ms, how late the next start was, and the rig's
+`label` -- the engine activity of the tick), and the stats say which scheduling the loop ran under (`scheduling`,
 `esm.scheduling.in_force`, read at the first tick).
 """
 
@@ -50,7 +50,7 @@ import heapq
 import time
 from typing import Any
 
-from esm.scheduling import in_force
+from esm.scheduling import ThreadSchedStat, in_force
 
 #: lockstep: how long one turn of the vehicle may take before the tick goes on without it (a
 #: loaded host can starve either process for a while; below the profiles' 3 s heartbeat limit)
@@ -83,6 +83,7 @@ class Pacer:
         self.ticks = 0
         self.misses = 0
         self.overruns = 0
+        self.preempted = 0  # late wake-ups whose tick waited on the run queue >= half a period
         self.overrun_ticks: list[int] = []  # which ticks overran (the first 50), to find what did
         self.max_tick_cpu_s = 0.0  # the most CPU one tick used (engine, rig, reading)
         self._started_cpu = 0.0  # this thread's CPU time when the previous tick started
@@ -93,7 +94,9 @@ class Pacer:
         self.max_late_s = 0.0
         self.stalled = False  # vehicle clock: the last wait ended without the vehicle's time arriving
         self.label = ""  # what the tick being waited for did (the rig sets the engine's activity)
-        self._slowest: list[tuple[float, int, float, str]] = []  # heap: (CPU s, tick, late s, label)
+        self._slowest: list[tuple[float, int, float, float, str]] = []  # heap: (CPU s, tick, wait s, late s, label)
+        self._schedstat: ThreadSchedStat | None = None  # realtime: the loop thread's run-queue wait
+        self._waited_s = 0.0
         self.scheduling: dict[str, Any] = {}  # esm.scheduling.in_force() at the first tick
         self.restart()
 
@@ -115,6 +118,10 @@ class Pacer:
                 self.scheduling = in_force()
             self._t0 = now
             self._started_cpu = time.thread_time()
+            if self.mode == "realtime":
+                if self._schedstat is None:
+                    self._schedstat = ThreadSchedStat()
+                self._waited_s = self._schedstat.read()[1]
             # lockstep: the vehicle's time asked for, which is also a barrier -- the vehicle answers in
             # order, so the answers to this tick's commands are in before the tick ends, on any host
             ask = self.lockstep or (link.vehicle_ms < 0 and self.mode != "realtime")
@@ -137,17 +144,21 @@ class Pacer:
             self.max_late_s = max(self.max_late_s, late)
             cpu = time.thread_time()
             tick_cpu = cpu - self._started_cpu
+            waited = self._schedstat.read()[1] if self._schedstat is not None else 0.0
+            tick_wait, self._waited_s = waited - self._waited_s, waited
             self.max_tick_cpu_s = max(self.max_tick_cpu_s, tick_cpu)
             if len(self._slowest) < SLOWEST_TICKS:
-                heapq.heappush(self._slowest, (tick_cpu, self.ticks, late, self.label))
+                heapq.heappush(self._slowest, (tick_cpu, self.ticks, tick_wait, late, self.label))
             elif tick_cpu > self._slowest[0][0]:
-                heapq.heapreplace(self._slowest, (tick_cpu, self.ticks, late, self.label))
+                heapq.heapreplace(self._slowest, (tick_cpu, self.ticks, tick_wait, late, self.label))
             if late > dt_s:  # missed: counted once; the schedule restarts from this tick
                 self.misses += 1
                 if tick_cpu > dt_s:
                     self.overruns += 1
                     if len(self.overrun_ticks) < 50:
                         self.overrun_ticks.append(self.ticks)
+                elif tick_wait >= 0.5 * dt_s:
+                    self.preempted += 1
                 self._t0 = now - self._k * dt_s
             self._started_cpu = cpu
             if len(self.jitter_s) < self.keep:
@@ -180,6 +191,12 @@ class Pacer:
             self.stale += 1
         self._last_att_ms = t_att
 
+    def close(self) -> None:
+        """Let go of the thread's schedstat file (the stats stay readable)."""
+        if self._schedstat is not None:
+            self._schedstat.close()
+            self._schedstat = None
+
     def age_ms(self, t_ms: float) -> float:
         """How far telemetry stamped `t_ms` lags this tick on the vehicle's clock (vehicle mode)."""
         return self.target_ms - t_ms
@@ -188,7 +205,8 @@ class Pacer:
         j = sorted(self.jitter_s) or [0.0]
         lag = sorted(self.lag_ms) or [0.0]
         return {"ticks": self.ticks, "deadline_misses": self.misses, "overruns": self.overruns,
-                "late_wakeups": self.misses - self.overruns, "overrun_ticks": list(self.overrun_ticks),
+                "late_wakeups": self.misses - self.overruns, "preempted": self.preempted,
+                "overrun_ticks": list(self.overrun_ticks),
                 "max_tick_cpu_ms": self.max_tick_cpu_s * 1e3, "stale_samples": self.stale,
                 "messages_in": self.link.received, "messages_out": self.link.sent,
                 "rebases": self.rebases, "stalls": self.stalls, "catch_ups": self.catch_ups,
@@ -196,5 +214,6 @@ class Pacer:
                 "jitter_median_ms": j[len(j) // 2] * 1e3, "jitter_p99_ms": j[int(len(j) * 0.99)] * 1e3,
                 "lag_median_ms": lag[len(lag) // 2], "lag_p99_ms": lag[int(len(lag) * 0.99)], "lag_max_ms": lag[-1],
                 "skipped_ms": self.skipped_ms, "scheduling": dict(self.scheduling),
-                "slowest_ticks": [{"tick": k, "cpu_ms": round(c * 1e3, 3), "late_ms": round(lt * 1e3, 3), "label": lab}
-                                  for c, k, lt, lab in sorted(self._slowest, reverse=True)]}
+                "slowest_ticks": [{"tick": k, "cpu_ms": round(c * 1e3, 3), "wait_ms": round(w * 1e3, 3),
+                                   "late_ms": round(lt * 1e3, 3), "label": lab}
+                                  for c, k, w, lt, lab in sorted(self._slowest, reverse=True)]}

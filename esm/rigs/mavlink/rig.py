@@ -569,6 +569,8 @@ class MavlinkRig:
             self._hang_up()
             self.link.close()
         self.link = None
+        if self.pacer is not None:
+            self.pacer.close()
         self._restore_gc()
         if self._sched_before is not None:
             before, self._sched_before = self._sched_before, None
