@@ -10,7 +10,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from esm.scheduling import in_force
+from esm.scheduling import ThreadSchedStat, in_force
 
 
 class Clock(Protocol):
@@ -74,7 +74,10 @@ class RealTimeClock:
     Each miss is attributed: an *overrun* when the work since the previous tick (rig step,
     guards, transitions, observers) used more than a period of this thread's CPU time — esm's
     own cost — else a *late wake-up* (the work fitted; the sleep ended late, or the thread was
-    preempted: the OS ran something else, or the host stalled the VM). `work` is the wall time
+    preempted: the OS ran something else, or the host stalled the VM); a late wake-up whose tick
+    waited on the run queue for half a period or more is also counted as `preempted` (another task
+    of this OS ran first: what `esm run --sched fifo` removes; `esm.scheduling.ThreadSchedStat`),
+    the others woke late without waiting (on a VM, the virtual CPU was not running). `work` is the wall time
     between ticks. The first tick asks for a 1 µs timer slack (`tight_timer_slack`) and reads which
     scheduling the loop runs under (`esm.scheduling.in_force`: `esm run --sched` sets it).
     `stats()` reports ticks, misses (overruns, late wake-ups), the lateness (jitter) p50/p99/max
@@ -84,6 +87,7 @@ class RealTimeClock:
     ticks: int = 0
     misses: int = 0
     overruns: int = 0
+    preempted: int = 0
     max_late_s: float = 0.0
     jitter_s: list[float] = field(default_factory=list)
     work_s: list[float] = field(default_factory=list)
@@ -94,6 +98,8 @@ class RealTimeClock:
     _anchor_tick: int = 0
     _returned: float | None = None  # wall time [s] the previous tick() returned
     _returned_cpu: float = 0.0  # this thread's CPU time [s] then
+    _schedstat: ThreadSchedStat | None = None  # the loop thread's run-queue wait (opened at the first tick)
+    _waited_s: float = 0.0  # its total when the previous tick returned
 
     @property
     def now_s(self) -> float:
@@ -105,6 +111,8 @@ class RealTimeClock:
         if self._anchor is None:  # the first tick starts the schedule
             self.timer_slack_tight = tight_timer_slack()
             self.scheduling = in_force()
+            self._schedstat = ThreadSchedStat()
+            self._waited_s = self._schedstat.read()[1]
             self._anchor, self._anchor_tick = now, self.ticks
         work = 0.0 if self._returned is None else now - self._returned
         work_cpu = 0.0 if self._returned is None else cpu - self._returned_cpu
@@ -114,10 +122,13 @@ class RealTimeClock:
             now = time.perf_counter()
         late = max(0.0, now - deadline)
         self.max_late_s = max(self.max_late_s, late)
+        waited = self._schedstat.read()[1] if self._schedstat is not None else 0.0
         if late > self.dt_s:  # missed: counted once, and the schedule restarts from this tick
             self.misses += 1
             self.overruns += work_cpu > self.dt_s
+            self.preempted += work_cpu <= self.dt_s and waited - self._waited_s >= 0.5 * self.dt_s
             self._anchor, self._anchor_tick = now, self.ticks
+        self._waited_s = waited
         if len(self.jitter_s) < self.keep_jitter:
             self.jitter_s.append(late)
             self.work_s.append(work)
@@ -132,7 +143,8 @@ class RealTimeClock:
         p50, p99, _ = pct(self.jitter_s)
         w50, w99, wmax = pct(self.work_s)
         return {"ticks": self.ticks, "deadline_misses": self.misses, "overruns": self.overruns,
-                "late_wakeups": self.misses - self.overruns, "jitter_p50_ms": p50, "jitter_p99_ms": p99,
+                "late_wakeups": self.misses - self.overruns, "preempted": self.preempted,
+                "jitter_p50_ms": p50, "jitter_p99_ms": p99,
                 "jitter_max_ms": self.max_late_s * 1e3, "max_late_ms": self.max_late_s * 1e3,
                 "work_p50_ms": w50, "work_p99_ms": w99, "work_max_ms": wmax,
                 "timer_slack_1us": self.timer_slack_tight, "scheduling": dict(self.scheduling)}

@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 
 from esm.rigs.mavlink.pacing import Pacer
+from tests.reliability.test_scheduling import fifo_competitor, needs_fifo
 from tools.bench_mavlink import _IdleLink, host_baseline
 
 DT_S = 0.004
@@ -43,43 +44,21 @@ def test_host_baseline_counts_what_the_pacer_alone_misses() -> None:
     assert got["deadline_misses"] == got["late_wakeups"] and got["max_late_ms"] >= 0.0
 
 
+@needs_fifo
 def test_a_late_tick_that_waited_on_the_run_queue_is_preempted() -> None:
-    """A real competitor: a process at SCHED_FIFO 1 on the pacer's CPU spins 60 ms, so the pacer's
-    thread (normal policy) wakes on time but waits on the run queue: a late wake-up, preempted."""
-    import os
-    import subprocess
-    import sys
-
-    from tests.reliability.test_scheduling import may_use_fifo
-
-    if not may_use_fifo():
-        import pytest
-
-        pytest.skip("needs CAP_SYS_NICE or rtprio (root here, on CI) for the competitor")
-    before = os.sched_getaffinity(0)
-    cpu = min(before)
+    """A real competitor at SCHED_FIFO 1 on the pacer's CPU: the pacer's thread (normal policy)
+    wakes on time but waits on the run queue -- a late wake-up, counted as preempted."""
     link = _IdleLink()
-
-    def competitor() -> None:
-        os.sched_setaffinity(0, {cpu})
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-
-    spin = "import time\ntime.sleep(0.02)\nend = time.perf_counter() + 0.06\nwhile time.perf_counter() < end: pass\n"
     try:
-        os.sched_setaffinity(0, {cpu})
         pacer = Pacer("realtime", link)
         pacer.wait(DT_S)
-        proc = subprocess.Popen([sys.executable, "-S", "-c", spin], preexec_fn=competitor)
-        try:
-            end = time.perf_counter() + 10.0  # until the competitor is gone (however slowly it started)
+        with fifo_competitor() as proc:
+            end = time.perf_counter() + 10.0  # until the competitor is gone, however slowly it started
             while proc.poll() is None and time.perf_counter() < end:
                 pacer.wait(DT_S)
             for _ in range(3):
                 pacer.wait(DT_S)
-        finally:
-            proc.wait(10)
     finally:
-        os.sched_setaffinity(0, before)
         link.close()
     st = pacer.stats()
     assert st["preempted"] >= 1 and st["late_wakeups"] >= st["preempted"], st

@@ -4,6 +4,7 @@ that refuses gives one line naming the key and what is needed, and nothing is le
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import json
 import os
@@ -12,7 +13,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -43,6 +44,31 @@ def without_privilege() -> None:
             assert libc.prctl(PR_CAPBSET_DROP, cap, 0, 0, 0) == 0, os.strerror(ctypes.get_errno())
     resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
     resource.setrlimit(resource.RLIMIT_MEMLOCK, (64 * 1024, 64 * 1024))
+
+
+@contextlib.contextmanager
+def fifo_competitor(spin_s: float = 0.06) -> Iterator[subprocess.Popen[bytes]]:
+    """Pin this thread to one CPU and start a process at SCHED_FIFO 1 on it that sleeps 20 ms and
+    then spins `spin_s`: a thread of the normal policy there is runnable but waits on the run
+    queue meanwhile (real preemption). Yields the process; waits for it and un-pins afterwards."""
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+
+    def competitor() -> None:
+        os.sched_setaffinity(0, {cpu})
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+
+    spin = (f"import time\ntime.sleep(0.02)\nend = time.perf_counter() + {spin_s}\n"
+            "while time.perf_counter() < end: pass\n")
+    os.sched_setaffinity(0, {cpu})
+    try:
+        proc = subprocess.Popen([sys.executable, "-S", "-c", spin], preexec_fn=competitor)
+        try:
+            yield proc
+        finally:
+            proc.wait(10)
+    finally:
+        os.sched_setaffinity(0, before)
 
 
 def esm(*args: str, preexec: Callable[[], None] | None = None, cwd: Path = ROOT) -> subprocess.Popen[str]:
@@ -142,3 +168,21 @@ def test_bad_options_are_one_line(extra: list[str], message: str, capsys: pytest
 def test_sched_is_for_one_evaluation(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(ROOT / "missions" / "ose.yaml"), "--sched", "fifo"]) == 2
     assert "--sched: only with --gains" in capsys.readouterr().err
+
+
+@needs_fifo
+def test_the_realtime_clock_counts_a_preempted_tick() -> None:
+    """The sim's RealTimeClock under the normal policy, a real SCHED_FIFO competitor on its CPU: a
+    late wake-up that waited on the run queue is `preempted`."""
+    from esm.engine.clock import RealTimeClock
+
+    clock = RealTimeClock(0.004)
+    clock.tick()
+    with fifo_competitor() as proc:
+        end = time.perf_counter() + 10.0  # until the competitor is gone, however slowly it started
+        while proc.poll() is None and time.perf_counter() < end:
+            clock.tick()
+        for _ in range(3):
+            clock.tick()
+    st = clock.stats()
+    assert st["preempted"] >= 1 and st["late_wakeups"] >= st["preempted"], st
