@@ -82,6 +82,9 @@ def _parser() -> argparse.ArgumentParser:
                                                                  "on (0, 0,1, 2-3)")
     r.add_argument("--lock-memory", action="store_true",
                    help="with --sched: lock the process's memory (mlockall; no page fault stalls a tick)")
+    r.add_argument("--cpu-latency", type=int, default=None, metavar="US",
+                   help="with --sched: hold a PM QoS CPU latency request (/dev/cpu_dma_latency, root); 0 keeps "
+                        "idle CPUs polling instead of halting, as cyclictest does"),
     r.add_argument("--json", action="store_true", help="print the records as JSON")
     r.add_argument("--viewer", action="store_true", help="stream the run live to a spawned Rerun viewer")
     r.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording of the run")
@@ -241,7 +244,7 @@ def _scheduling(args: argparse.Namespace) -> Any:
     from esm.scheduling import Scheduling
 
     try:
-        return Scheduling.parse(args.sched, args.cpus, args.lock_memory)
+        return Scheduling.parse(args.sched, args.cpus, args.lock_memory, args.cpu_latency)
     except ValueError as exc:
         raise EsmError(f"--sched {args.sched}{f' --cpus {args.cpus}' if args.cpus else ''}: {exc}") from None
 
@@ -326,7 +329,7 @@ def _run(args: argparse.Namespace) -> int:
     wall0 = time.perf_counter()
     from esm.scheduling import scheduled
 
-    with scheduled(sched, "--sched", "--cpus", "--lock-memory"):
+    with scheduled(sched, "--sched", "--cpus", "--lock-memory", "--cpu-latency"):
         records = _fly(args, loaded, rig, batch, stage, clock, observers)
     wall_s = time.perf_counter() - wall0
     if args.json:

@@ -103,7 +103,8 @@ def check_run_options(args: argparse.Namespace) -> None:
         given = [opt for opt, on in (("--batch", args.batch is not None), ("--stage", args.stage is not None),
                                      ("--json", args.json), ("--realtime", args.realtime),
                                      ("--trajectory", bool(args.trajectory)), ("--sched", args.sched is not None),
-                                     ("--cpus", args.cpus is not None), ("--lock-memory", args.lock_memory)) if on]
+                                     ("--cpus", args.cpus is not None), ("--lock-memory", args.lock_memory),
+                                     ("--cpu-latency", args.cpu_latency is not None)) if on]
         if given:
             raise EsmError(f"{', '.join(given)}: only with --gains (one evaluation of fixed gains) or --dry-run "
                            "(trajectory replay); an experiment flies the mission's stages and population")
@@ -119,8 +120,9 @@ def check_run_options(args: argparse.Namespace) -> None:
                        f"{mode} flies one evaluation and stores nothing")
     if args.batch is not None and args.batch < 1:
         raise EsmError(f"--batch: expected at least 1 vehicle, got {args.batch}")
-    if (args.cpus is not None or args.lock_memory) and args.sched is None:
-        raise EsmError("--cpus, --lock-memory: only with --sched POLICY[:PRIORITY] (the control loop's scheduling)")
+    if (args.cpus is not None or args.lock_memory or args.cpu_latency is not None) and args.sched is None:
+        raise EsmError("--cpus, --lock-memory, --cpu-latency: only with --sched POLICY[:PRIORITY] (the control "
+                       "loop's scheduling)")
 
 
 def guarded(func: Callable[[argparse.Namespace], Any], args: argparse.Namespace) -> int:

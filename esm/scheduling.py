@@ -28,8 +28,10 @@ real-time loop and did not get one would read its missed deadlines as esm's.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
 import os
+import struct
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -40,6 +42,8 @@ from esm.errors import EsmError
 
 #: mlockall(2) flags (<sys/mman.h>): lock what is mapped now and what gets mapped later
 MCL_CURRENT, MCL_FUTURE = 1, 2
+#: the PM QoS CPU latency device: a request [us, int32] holds while the file is open
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 
 
 class Policy(Enum):
@@ -67,12 +71,17 @@ class SchedulingError(EsmError):
 @dataclass(frozen=True)
 class Scheduling:
     """What a control loop asks for. `priority` 1..99 with fifo/rr, 0 with other; `cpus` the CPUs
-    the loop may run on (None: unchanged); `lock_memory`: mlockall(MCL_CURRENT | MCL_FUTURE)."""
+    the loop may run on (None: unchanged); `lock_memory`: mlockall(MCL_CURRENT | MCL_FUTURE);
+    `cpu_latency_us`: a PM QoS request on /dev/cpu_dma_latency held while in force -- 0 keeps idle
+    CPUs polling instead of halting, so a timer wakes the loop without an idle-exit (on a VM:
+    without the host having to schedule a halted virtual CPU again); what cyclictest does by
+    default. System-wide while held; None: no request."""
 
     policy: Policy = Policy.OTHER
     priority: int = 0
     cpus: tuple[int, ...] | None = None
     lock_memory: bool = False
+    cpu_latency_us: int | None = None
 
     def __post_init__(self) -> None:
         if self.policy is Policy.OTHER and self.priority != 0:
@@ -81,10 +90,13 @@ class Scheduling:
             raise ValueError(f"{self.policy.value}: expected a priority 1..99, got {self.priority}")
         if self.cpus is not None and (not self.cpus or any(c < 0 for c in self.cpus)):
             raise ValueError(f"cpus: expected CPU numbers >= 0, got {list(self.cpus)}")
+        if self.cpu_latency_us is not None and not 0 <= self.cpu_latency_us <= 2_000_000_000:
+            raise ValueError(f"cpu_latency_us: expected 0 or more microseconds, got {self.cpu_latency_us}")
 
     @property
     def changes_anything(self) -> bool:
-        return self.policy is not Policy.OTHER or self.cpus is not None or self.lock_memory
+        return self.policy is not Policy.OTHER or self.cpus is not None or self.lock_memory or \
+            self.cpu_latency_us is not None
 
     def describe(self) -> str:
         parts = [f"SCHED_{self.policy.name}" + (f" priority {self.priority}" if self.priority else "")]
@@ -92,10 +104,13 @@ class Scheduling:
             parts.append(f"CPUs {','.join(map(str, self.cpus))}")
         if self.lock_memory:
             parts.append("memory locked")
+        if self.cpu_latency_us is not None:
+            parts.append(f"CPU latency {self.cpu_latency_us} us")
         return ", ".join(parts)
 
     @classmethod
-    def parse(cls, text: str, cpus: str | None = None, lock_memory: bool = False) -> Scheduling:
+    def parse(cls, text: str, cpus: str | None = None, lock_memory: bool = False,
+              cpu_latency_us: int | None = None) -> Scheduling:
         """The command line's form: `fifo`, `fifo:50`, `rr:20`, `other`; `cpus` as `0`, `0,1` or `2-3`."""
         name, _, prio = text.strip().lower().partition(":")
         try:
@@ -105,7 +120,7 @@ class Scheduling:
         if prio and not prio.isdigit():
             raise ValueError(f"expected an integer priority 1..99 after '{name}:', got {prio!r}")
         priority = int(prio) if prio else (0 if policy is Policy.OTHER else DEFAULT_PRIORITY)
-        return cls(policy, priority, parse_cpus(cpus) if cpus is not None else None, lock_memory)
+        return cls(policy, priority, parse_cpus(cpus) if cpus is not None else None, lock_memory, cpu_latency_us)
 
 
 def parse_cpus(text: str) -> tuple[int, ...]:
@@ -177,7 +192,18 @@ def in_force() -> dict[str, Any]:
     names = {p.os_value: p.value for p in Policy}
     return {"policy": names.get(base, str(base)), "priority": os.sched_getparam(0).sched_priority,
             "reset_on_fork": bool(raw & getattr(os, "SCHED_RESET_ON_FORK", 0)),
-            "cpus": sorted(os.sched_getaffinity(0)), "memory_locked_kb": memory_locked_kb()}
+            "cpus": sorted(os.sched_getaffinity(0)), "memory_locked_kb": memory_locked_kb(),
+            "cpu_latency_us": cpu_latency_us()}
+
+
+def cpu_latency_us() -> int | None:
+    """The system's PM QoS CPU latency target now [us] (/dev/cpu_dma_latency; 2e9: no request;
+    None where it cannot be read, e.g. without root)."""
+    try:
+        with open(CPU_LATENCY_DEVICE, "rb") as f:
+            return int(struct.unpack("i", f.read(4))[0])
+    except (OSError, struct.error):
+        return None
 
 
 @dataclass(frozen=True)
@@ -186,6 +212,7 @@ class _Before:
     priority: int
     cpus: set[int] | None
     unlock: bool
+    qos_fd: int | None = None  # the /dev/cpu_dma_latency request, held open while in force
 
 
 def _need(spec: Scheduling) -> str:
@@ -193,7 +220,8 @@ def _need(spec: Scheduling) -> str:
             f"priority limit of at least {spec.priority} (`ulimit -r`; rtprio in /etc/security/limits.conf)")
 
 
-def apply(spec: Scheduling, key: str, cpus_key: str | None = None, memory_key: str | None = None) -> _Before:
+def apply(spec: Scheduling, key: str, cpus_key: str | None = None, memory_key: str | None = None,
+          latency_key: str | None = None) -> _Before:
     """Apply `spec` to the calling thread and process; SchedulingError (naming `key`, or
     `cpus_key` / `memory_key` for those parts) when the OS refuses. Returns what to put back
     (`restore`)."""
@@ -224,6 +252,16 @@ def apply(spec: Scheduling, key: str, cpus_key: str | None = None, memory_key: s
             why = _need(spec) if exc.errno == errno.EPERM else f"{exc.strerror}"
             raise SchedulingError(f"{key}: SCHED_{spec.policy.name} priority {spec.priority} refused "
                                   f"({errno.errorcode.get(exc.errno or 0, exc.errno)}): {why}") from None
+    if spec.cpu_latency_us is not None:
+        try:
+            fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+            os.write(fd, struct.pack("i", spec.cpu_latency_us))
+        except OSError as exc:
+            _put_back(before, unlock=spec.lock_memory)
+            raise SchedulingError(f"{latency_key or key}: cannot hold a CPU latency request of "
+                                  f"{spec.cpu_latency_us} us ({exc.strerror}): needs write access to "
+                                  f"{CPU_LATENCY_DEVICE} (root)") from None
+        before = dataclasses.replace(before, qos_fd=fd)
     return before
 
 
@@ -242,6 +280,9 @@ def _put_back(before: _Before, policy: bool = True, unlock: bool = True) -> None
             os.sched_setaffinity(0, before.cpus)
     if unlock and before.unlock:
         _libc().munlockall()
+    if before.qos_fd is not None:  # closing the device withdraws the request
+        with contextlib.suppress(OSError):
+            os.close(before.qos_fd)
 
 
 def restore(before: _Before) -> None:
@@ -251,12 +292,12 @@ def restore(before: _Before) -> None:
 
 @contextlib.contextmanager
 def scheduled(spec: Scheduling | None, key: str, cpus_key: str | None = None, memory_key: str | None = None,
-              log: Callable[[str], None] | None = None) -> Iterator[None]:
+              latency_key: str | None = None, log: Callable[[str], None] | None = None) -> Iterator[None]:
     """`apply` for the block, `restore` after it (on any exit)."""
     if spec is None or not spec.changes_anything:
         yield
         return
-    before = apply(spec, key, cpus_key, memory_key)
+    before = apply(spec, key, cpus_key, memory_key, latency_key)
     if log is not None:
         log(f"scheduling: {spec.describe()} ({key})")
     try:

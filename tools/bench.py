@@ -216,8 +216,9 @@ def main() -> None:
     mv.add_argument("--speedups", default="1,20", help="comma-separated vehicle speedups (1: real time)")
     mv.add_argument("--seed", type=int, default=1)
     mv.add_argument("--sched", default="", metavar="LIST",
-                    help="speedup 1 once per scheduling, in this order, in the same run: e.g. other,fifo:50 "
-                         "(rig, vehicle and host baseline alike; esm.scheduling; default: as started)")
+                    help="speedup 1 once per scheduling, in this order, in the same run: e.g. other,fifo:50,"
+                         "fifo:50+poll (+poll: idle CPUs poll, +mlock: memory locked; rig, vehicle and host "
+                         "baseline alike; esm.scheduling; default: as started)")
     args = p.parse_args()
     if args.what == "mavlink":
         from tools.bench_mavlink import bench_mavlink

@@ -46,10 +46,29 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _sched(text: str | None) -> Any:
+    """The bench's form of a scheduling: `fifo:50`, `fifo:50+poll` (also a CPU latency request of
+    0 us: idle CPUs poll), `fifo:50+mlock` (memory locked), combinable; None: as started."""
+    if not text:
+        return None
+    from esm.scheduling import Scheduling
+
+    policy, *extras = text.split("+")
+    unknown = set(extras) - {"poll", "mlock"}
+    if unknown:
+        raise SystemExit(f"--sched {text}: unknown +{sorted(unknown)[0]} (expected +poll, +mlock)")
+    return Scheduling.parse(policy, None, "mlock" in extras, 0 if "poll" in extras else None)
+
+
 def _vehicle(speedup: float, lockstep: bool, sched: str | None = None) -> tuple[subprocess.Popen, int]:
+    spec = _sched(sched)
+    flags = [] if spec is None else ["--sched", f"{spec.policy.value}:{spec.priority}" if spec.priority else "other",
+                                     *(["--lock-memory"] if spec.lock_memory else []),
+                                     *(["--cpu-latency", str(spec.cpu_latency_us)] if spec.cpu_latency_us is not None
+                                       else [])]
     cmd = [sys.executable, "-m", "esm.cli", "sim-vehicle", "--listen", "tcp:127.0.0.1:0",
            "--speedup", str(speedup), "--rig", str(ROOT / "rigs" / "sim-hexacopter.yaml"),
-           *(["--lockstep"] if lockstep else []), *(["--sched", sched] if sched else [])]
+           *(["--lockstep"] if lockstep else []), *flags]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=ROOT,  # stopped by SIGINT, even from a
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # background shell
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -65,11 +84,11 @@ def _profile(folder: Path, port: int, clock: str, lockstep: bool, sched: str | N
     text = (ROOT / "rigs" / "mavlink-sim.yaml").read_text().replace("tcp:127.0.0.1:5760", f"tcp:127.0.0.1:{port}")
     text = re.sub(r"(?m)^clock:.*$", f"clock: {clock}", text)
     text = re.sub(r"(?m)^lockstep:.*$", f"lockstep: {'true' if lockstep else 'false'}", text)
-    if sched:
-        from esm.scheduling import Scheduling
-
-        spec = Scheduling.parse(sched)
-        text += f"scheduling: {{policy: {spec.policy.value}, priority: {spec.priority}}}\n"
+    spec = _sched(sched)
+    if spec is not None:
+        latency = f", cpu_latency_us: {spec.cpu_latency_us}" if spec.cpu_latency_us is not None else ""
+        text += (f"scheduling: {{policy: {spec.policy.value}, priority: {spec.priority}, "
+                 f"lock_memory: {'true' if spec.lock_memory else 'false'}{latency}}}\n")
     path = folder / f"bench-{clock}-{lockstep}.yaml"
     path.write_text(text)
     return path
@@ -110,7 +129,7 @@ def steal_ms() -> float:
 def host_baseline(ticks: int, dt_s: float, sched: str | None = None) -> dict[str, Any]:
     """The real-time pacer alone for `ticks` ticks of `dt_s`, under `sched` (module docstring)."""
     from esm.rigs.mavlink.pacing import Pacer
-    from esm.scheduling import Scheduling, scheduled
+    from esm.scheduling import scheduled
 
     link = _IdleLink()
     gc.collect()
@@ -118,7 +137,7 @@ def host_baseline(ticks: int, dt_s: float, sched: str | None = None) -> dict[str
     gc.disable()
     steal0 = steal_ms()
     try:
-        with scheduled(Scheduling.parse(sched) if sched else None, "--sched"):
+        with scheduled(_sched(sched), "--sched"):
             pacer = Pacer("realtime", link)
             for _ in range(ticks + 1):  # the first wait starts the clock
                 pacer.wait(dt_s)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from esm.cli import main
+from esm.scheduling import cpu_latency_us
 from tests.mavlink.conftest import Vehicle, write_profile
 from tests.reliability.test_scheduling import RESET_ON_FORK, esm, needs_fifo, watch_policy
 
@@ -23,10 +24,12 @@ def _vm_locked_kb(pid: int) -> int:
 
 @needs_fifo
 def test_sim_vehicle_sched_flags_are_in_force() -> None:
-    fifo = Vehicle("--sched", "fifo:22", "--cpus", "0", "--lock-memory")
+    latency_before = cpu_latency_us()
+    fifo = Vehicle("--sched", "fifo:22", "--cpus", "0", "--lock-memory", "--cpu-latency", "0")
     plain = Vehicle()
     try:
-        assert "SCHED_FIFO priority 22, CPUs 0, memory locked" in fifo.banner
+        assert "SCHED_FIFO priority 22, CPUs 0, memory locked, CPU latency 0 us" in fifo.banner
+        assert cpu_latency_us() == 0  # the PM QoS request is held while the vehicle runs
         pid = fifo.proc.pid
         assert os.sched_getscheduler(pid) == os.SCHED_FIFO | RESET_ON_FORK
         assert os.sched_getparam(pid).sched_priority == 22
@@ -37,6 +40,10 @@ def test_sim_vehicle_sched_flags_are_in_force() -> None:
         fifo.stop()
         plain.stop()
     assert fifo.proc.returncode == 0 and plain.proc.returncode == 0
+    assert cpu_latency_us() == latency_before  # and withdrawn when it stops
+
+
+latency_default = cpu_latency_us()
 
 
 def _stats(err: str) -> dict:  # type: ignore[type-arg]
@@ -50,7 +57,8 @@ def test_profile_scheduling_key_is_in_force_while_connected(tmp_path: Path, miss
                                                             policy: int, priority: int) -> None:
     vehicle = Vehicle()
     try:
-        profile = write_profile(tmp_path / "rigs", vehicle.port, scheduling="{policy: fifo, priority: 23}")
+        profile = write_profile(tmp_path / "rigs", vehicle.port,
+                                scheduling="{policy: fifo, priority: 23, cpu_latency_us: 0}")
         proc = esm("run", str(missions / "short.yaml"), "--rig", str(profile), "--gains", "hand_tuned", *flags,
                    cwd=tmp_path)
         seen = watch_policy(proc, timeout_s=120)
@@ -63,6 +71,7 @@ def test_profile_scheduling_key_is_in_force_while_connected(tmp_path: Path, miss
     stats = _stats(err)
     assert stats["scheduling"]["policy"] == ("fifo" if policy == os.SCHED_FIFO else "rr")
     assert stats["scheduling"]["priority"] == priority
+    assert stats["scheduling"]["cpu_latency_us"] == (0 if not flags else latency_default)  # --sched replaces it all
     log = next((tmp_path / "runs").glob("mavlink-test-*/rig.log")).read_text()
     assert f"scheduling: SCHED_{'FIFO' if policy == os.SCHED_FIFO else 'RR'} priority {priority}" in log
 

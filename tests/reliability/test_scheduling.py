@@ -157,7 +157,7 @@ def test_without_privilege_lock_memory_names_its_flag(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("extra", "message"), [
     (["--sched", "fifo"], "--sched: schedules a paced control loop; add --realtime"),
-    (["--realtime", "--cpus", "0"], "--cpus, --lock-memory: only with --sched"),
+    (["--realtime", "--cpus", "0"], "--cpus, --lock-memory, --cpu-latency: only with --sched"),
     (["--realtime", "--sched", "fast"], "--sched fast: expected other, fifo[:PRIORITY] or rr[:PRIORITY]"),
 ])
 def test_bad_options_are_one_line(extra: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,6 +33,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     v.add_argument("--cpus", default=None, metavar="LIST", help="with --sched: the CPUs the loop may run on "
                                                                  "(0, 0,1, 2-3)")
     v.add_argument("--lock-memory", action="store_true", help="with --sched: lock the process's memory (mlockall)")
+    v.add_argument("--cpu-latency", type=int, default=None, metavar="US",
+                   help="with --sched: hold a PM QoS CPU latency request (/dev/cpu_dma_latency; 0: idle CPUs poll)")
     v.set_defaults(func=_sim_vehicle)
 
     r = sub.add_parser("rig", help="rig tools: preflight check of a profile, restore a vehicle's parameters")
@@ -67,10 +69,12 @@ def _sim_vehicle(args: argparse.Namespace) -> int:
     from esm.rigs.mavlink.vehicle import serve
     from esm.scheduling import Scheduling
 
-    if (args.cpus is not None or args.lock_memory) and args.sched is None:
-        raise EsmError("--cpus, --lock-memory: only with --sched POLICY[:PRIORITY] (the vehicle loop's scheduling)")
+    if (args.cpus is not None or args.lock_memory or args.cpu_latency is not None) and args.sched is None:
+        raise EsmError("--cpus, --lock-memory, --cpu-latency: only with --sched POLICY[:PRIORITY] (the vehicle "
+                       "loop's scheduling)")
     try:
-        sched = Scheduling.parse(args.sched, args.cpus, args.lock_memory) if args.sched is not None else None
+        sched = Scheduling.parse(args.sched, args.cpus, args.lock_memory, args.cpu_latency) \
+            if args.sched is not None else None
     except ValueError as exc:
         raise EsmError(f"--sched {args.sched}{f' --cpus {args.cpus}' if args.cpus else ''}: {exc}") from None
     try:

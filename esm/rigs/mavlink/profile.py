@@ -13,7 +13,8 @@ Keys (units written out, as in every profile; `MavlinkProfile` below is the auth
   lockstep          with clock: vehicle, grant the vehicle each tick (SYSTEM_TIME; `esm
                     sim-vehicle --lockstep`): the same records at any speedup and host load
   scheduling        optional: real-time scheduling of the rig's control loop while connected
-                    (policy other | fifo | rr, priority 1..99, cpus, lock_memory; esm.scheduling);
+                    (policy other | fifo | rr, priority 1..99, cpus, lock_memory, cpu_latency_us;
+                    esm.scheduling);
                     `esm run --sched` replaces it
   seed_param        a vehicle parameter that restarts a simulated vehicle from a seed
                     (SIM_SEED of `esm sim-vehicle`): set to each flight's seed mod 2^24
@@ -86,11 +87,12 @@ class SchedulingKey(_M):
     priority: int | None = Field(default=None, ge=0, le=99)  # None: 50 with fifo/rr (DEFAULT_PRIORITY)
     cpus: tuple[Annotated[int, Field(ge=0)], ...] | None = None
     lock_memory: bool = False
+    cpu_latency_us: int | None = Field(default=None, ge=0)  # 0: idle CPUs poll (/dev/cpu_dma_latency)
 
     def spec(self) -> Scheduling:
         policy = Policy(self.policy)
         prio = self.priority if self.priority is not None else (0 if policy is Policy.OTHER else DEFAULT_PRIORITY)
-        return Scheduling(policy, prio, self.cpus, self.lock_memory)
+        return Scheduling(policy, prio, self.cpus, self.lock_memory, self.cpu_latency_us)
 
     @model_validator(mode="after")
     def _check(self) -> SchedulingKey:

@@ -119,7 +119,7 @@ class MavlinkRig:
         #: how a refusal names the key: the profile's scheduling.policy / .cpus / .lock_memory at file:line
         self.scheduling_keys = tuple(
             f"{at(['scheduling', k]) or at(['scheduling']) or 'rig profile'} scheduling.{k}".lstrip()
-            for k in ("policy", "cpus", "lock_memory")) if profile.scheduling is not None else ()
+            for k in ("policy", "cpus", "lock_memory", "cpu_latency_us")) if profile.scheduling is not None else ()
         self._sched_before: Any = None
         self.tick_s = 0.004  # the engine's control period (each step says; 250 Hz until the first)
 
@@ -612,8 +612,8 @@ class MavlinkRig:
         SchedulingError (one line, naming the key and what is needed) when the host refuses."""
         if self.scheduling is None or not self.scheduling.changes_anything or self._sched_before is not None:
             return
-        self._sched_before = apply_scheduling(self.scheduling, *(self.scheduling_keys or ("--sched", "--cpus",
-                                                                                          "--lock-memory")))
+        self._sched_before = apply_scheduling(self.scheduling, *(self.scheduling_keys or (
+            "--sched", "--cpus", "--lock-memory", "--cpu-latency")))
         self.log(f"scheduling: {self.scheduling.describe()} (in force: {scheduling_in_force()})")
 
     def _restore_gc(self) -> None:

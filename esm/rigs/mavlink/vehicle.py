@@ -254,7 +254,8 @@ def serve(rig_path: Path, listen: str, speedup: float, seed: int, signing_key_pa
     gc.collect()
     gc.freeze()  # later collections skip what start-up made (numba, numpy, pymavlink): no 0.1 s pauses between ticks
     try:
-        before = apply_scheduling(sched, "--sched", "--cpus", "--lock-memory") if sched is not None else None
+        before = None if sched is None else apply_scheduling(sched, "--sched", "--cpus", "--lock-memory",
+                                                             "--cpu-latency")
     except BaseException:
         vehicle.close()
         raise
