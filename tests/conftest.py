@@ -22,3 +22,13 @@ def _no_writes_into_the_checkout() -> Iterator[None]:
     yield
     new = sorted(_runs() - before)
     assert not new, f"tests wrote into the checkout: {ROOT / 'runs'}: {new}"
+
+
+@pytest.fixture(autouse=True)
+def _state_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """esm's per-user state (the MAVLink rig's custody records, `esm.rigs.mavlink.custody`) in a
+    folder of each test's own, inherited by the processes it starts: never the user's, and a
+    record one test leaves behind never refuses another test's vehicle on a reused port."""
+    folder = tmp_path_factory.mktemp("state")
+    monkeypatch.setenv("ESM_STATE_DIR", str(folder))
+    return folder

@@ -507,10 +507,10 @@ def run_batch(loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None 
             rig.set_run_context(context)
         rig.connect(batch, seeds_arr)
         problems = rig.preflight()
-        if problems:
-            from esm.errors import EsmError
+        if problems:  # the vehicle is not ready: a rig failure (exit 3), not bad input
+            from esm.errors import RigError
 
-            raise EsmError("rig preflight failed: " + "; ".join(problems))
+            raise RigError("preflight failed: " + "; ".join(problems), rig=getattr(rig, "name", ""))
         engine = BatchEngine(loaded, rig, batch, stage=stage, clock=clock, observers=observers)
         if gains is not None:
             vehicles = np.arange(batch)

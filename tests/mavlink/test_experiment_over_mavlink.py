@@ -1,5 +1,5 @@
-"""An experiment over MAVLink (`esm run --rig`): killed and resumed, it ends with the same flights as
-an uninterrupted one.
+"""An experiment over MAVLink (`esm run --rig`): killed and resumed (between flights, and in the air),
+it ends with the same flights as an uninterrupted one.
 Each flight restarts the simulated vehicle from its derived seed (SIM_SEED) and the vehicle runs
 in lockstep, so a flight's numbers depend only on its gains and seed, as on the sim rig."""
 
@@ -12,8 +12,10 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+from esm.rigs.mavlink import custody
 from tests.mavlink.conftest import ROOT, Vehicle, write_profile
 from tests.store_helpers import flight_rows
 
@@ -33,7 +35,7 @@ experiment:
 """
 
 
-def _run(mission: Path, folder: Path, kill_at: str | None = None) -> subprocess.CompletedProcess:
+def _cmd(mission: Path, folder: Path, kill_at: str | None = None) -> tuple[list[str], dict[str, str]]:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("ESM_KILL_AT", None)
     if kill_at:
@@ -41,7 +43,30 @@ def _run(mission: Path, folder: Path, kill_at: str | None = None) -> subprocess.
     cmd = [sys.executable, "-m", "esm.cli", "run", str(mission), "--seed", "1", "--quiet"]
     cmd += ["--resume", str(folder)] if (folder / "run.db").exists() else ["--out", str(folder), "--rig",
                                                                           "mavlink-test"]
+    return cmd, env
+
+
+def _run(mission: Path, folder: Path, kill_at: str | None = None) -> subprocess.CompletedProcess:
+    cmd, env = _cmd(mission, folder, kill_at)
     return subprocess.run(cmd, cwd=mission.parent.parent, env=env, capture_output=True, text=True, timeout=600)
+
+
+def _kill_in_the_air(mission: Path, folder: Path) -> int:
+    """Resume `folder` and SIGKILL it once the vehicle reports its next take-off (the lockstep
+    vehicle then stays armed in the air: it runs only as far as the rig grants)."""
+    log = folder / "rig.log"
+    before = log.read_text().count("Takeoff to")
+    cmd, env = _cmd(mission, folder)
+    proc = subprocess.Popen(cmd, cwd=mission.parent.parent, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300
+        while log.read_text().count("Takeoff to") == before and proc.poll() is None:
+            assert time.monotonic() < deadline, "no take-off"
+            time.sleep(0.01)
+    finally:
+        proc.kill()
+    return proc.wait()
 
 
 def _rows(folder: Path) -> list[tuple]:
@@ -61,10 +86,19 @@ def test_killed_and_resumed_experiment_over_mavlink_equals_uninterrupted(tmp_pat
         proc = _run(missions / "tiny.yaml", ref)
         assert proc.returncode == 0, proc.stderr[-3000:]
         killed = tmp_path / "killed"
-        proc = _run(missions / "tiny.yaml", killed, kill_at="commit:2")
+        proc = _run(missions / "tiny.yaml", killed, kill_at="commit:2")  # between two flights
         assert proc.returncode == -signal.SIGKILL, proc.stderr[-3000:]
+        assert _kill_in_the_air(missions / "tiny.yaml", killed) == -signal.SIGKILL  # resumed, killed in flight
+        # the vehicle may hold a candidate's gains: another run folder is refused before it saves
+        # them as the vehicle's originals (esm.rigs.mavlink.custody)
+        other = tmp_path / "other"
+        proc = _run(missions / "tiny.yaml", other)
+        assert proc.returncode == 3 and f"esm rig restore {killed.resolve()}" in proc.stderr, proc.stderr[-3000:]
+        assert not (other / "vehicle-params-original.json").exists()
+        # the killed run still owns the vehicle: resumed, it lands it first, then flies on
         proc = _run(missions / "tiny.yaml", killed)  # resumes on the rig it was started with
         assert proc.returncode == 0, proc.stderr[-3000:]
+        assert not list(custody.state_dir().glob("vehicles/*"))  # handed back at the end
     finally:
         vehicle.stop()
     got, want = _rows(killed), _rows(ref)
@@ -77,4 +111,6 @@ def test_killed_and_resumed_experiment_over_mavlink_equals_uninterrupted(tmp_pat
         assert a[key] == b[key], key
     meta = dict(sqlite3.connect(killed / "run.db").execute("SELECT key, value FROM meta").fetchall())
     assert json.loads(meta["rig_profile"]) == "mavlink-test"
-    assert (killed / "vehicle-params-original.json").is_file() and "restored" in (killed / "rig.log").read_text()
+    log = (killed / "rig.log").read_text()
+    assert (killed / "vehicle-params-original.json").is_file() and "restored" in log
+    assert "resuming: this run folder took the vehicle and never handed it back, and it is armed" in log

@@ -125,7 +125,7 @@ def check_command(profile_path: Path, out: Path | None) -> int:
     rig = _open(profile_path)
     rig.set_run_context(RunContext(folder))
     try:
-        rig.connect(1, [0])
+        rig.connect(1, [0], flies=False)  # looks only: a vehicle found armed is left as it is
         rows = run_checks(rig)
     finally:
         rig.close()
@@ -153,12 +153,14 @@ def restore_command(folder: Path, profile_path: Path | None) -> int:
     rig = _open(path)
     rig.set_run_context(RunContext(folder))
     try:
-        rig.connect(1, [0])
+        rig.connect(1, [0], flies=False)  # nothing written yet, and nothing commanded on close
         if rig.link.armed:
-            raise RigError("the vehicle is armed: land and disarm it before restoring parameters", rig=rig.name)
+            raise RigError("the vehicle is armed: land and disarm it before restoring parameters (nothing was "
+                           "changed)", rig=rig.name)
         rig.on_vehicle = {}
         failed = rig.restore()
-        rig._aborted = True  # restored; nothing else to do on close
+        if not failed:
+            rig.hand_back()
     finally:
         rig.close()
     if failed:

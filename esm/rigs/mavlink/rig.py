@@ -23,6 +23,13 @@ experiment passes its `RunContext` through `run_batch` before `connect`) or, out
 experiment, `runs/<profile>-<time>` (fixed at the first `connect`); the rig
 writes `vehicle-params-original.json` there (once: a later process keeps the first copy) and
 appends STATUSTEXT and rig messages to `rig.log`. The signing key is never written anywhere.
+
+Who commands the vehicle (`esm.rigs.mavlink.custody`): the rig takes the vehicle with its first
+command that changes it (a PARAM_SET, or the first tick or reset it flies); only then do close and
+abort apply the termination action and restore the originals -- a vehicle it never took is left
+as it was. The host records the taking until the vehicle is handed back; a run folder that died
+holding it owns it on --resume (made safe, originals back, a fresh connection), and every other
+connection is refused until `esm rig restore` of that folder.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from esm.errors import EsmError, Problem, RigError
 from esm.files import write_atomic
 from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, components, fitness_table
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent, RunContext
+from esm.rigs.mavlink import custody
 from esm.rigs.mavlink.geofence import Fence
 from esm.rigs.mavlink.held_signals import deliver, holding_signals
 from esm.rigs.mavlink.link import VehicleLink
@@ -103,6 +111,8 @@ class MavlinkRig:
         self._params_dirty = False
         self._loaded: dict[str, float] = {}
         self._aborted = True  # nothing to make safe before connect
+        self._took = False  # this process changed the vehicle (esm.rigs.mavlink.custody): it makes it safe
+        self._flies = True
         self._old_sigterm: Any = None
         self._log_file: Any = None
         self.vision: VisionForwarder | None = None
@@ -138,13 +148,23 @@ class MavlinkRig:
             self._log_file.flush()
 
     # ------------------------------------------------------------------ protocol
-    def connect(self, batch: int, seeds: np.ndarray) -> None:
+    def connect(self, batch: int, seeds: np.ndarray, *, flies: bool = True) -> None:
+        """Open the link and save the originals. `flies` False: a connection that flies nothing
+        (`esm rig check`, `esm rig restore`): no restart from a seed, and a vehicle this process
+        did not arm is never commanded. Refused (RigError, before the link opens) when another run
+        folder took the vehicle and never handed it back (`esm.rigs.mavlink.custody`); a run
+        resumed in the folder that holds it makes an armed vehicle safe first, then flies on."""
         if batch != 1:
             raise RigError(f"a MAVLink rig flies one vehicle, not a batch of {batch}", rig=self.name,
                            hint="run with --batch 1 (experiments split batches for it)")
         p = self.profile
         if self.run_dir is None:
             self.run_dir = default_run_dir(p.name)
+        held = custody.holder(p.connection, p.system_id)
+        if held is not None and held.run_dir != str(self.run_dir.resolve()):
+            raise RigError(custody.refusal(held, custody.record_path(p.connection, p.system_id)), rig=self.name)
+        self._flies = flies
+        self._took = held is not None and flies  # a resumed run: it still has the vehicle
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._log_file = open(self.run_dir / "rig.log", "a", encoding="utf-8")  # noqa: SIM115
         self.log(f"connect {p.connection} system {p.system_id} (signing {'on' if self._key_path else 'off'})")
@@ -154,11 +174,9 @@ class MavlinkRig:
                 key = read_signing_key(self._key_path)
             except ValueError as exc:
                 raise RigError(str(exc), rig=self.name) from None
-        self.link = VehicleLink(p.connection, sysid=p.system_id, compid=p.component_id, gcs_sysid=p.gcs_system_id,
-                                gcs_compid=p.gcs_component_id, signing_key=key, log=self.log, rig_name=self.name)
         self._aborted = False
         self._install_sigterm()
-        self.link.open(p.link.connect_timeout)
+        self.link = self._open_link(key)
         self._check_signing()
         raw = self.link.request_version(p.params.timeout)
         self.version = FirmwareVersion.decode(raw) if raw is not None else None
@@ -168,6 +186,16 @@ class MavlinkRig:
             self.tunables = p.resolved(self.version)
         except Exception as exc:
             raise RigError(str(exc), rig=self.name) from None
+        resumed = self._took
+        if resumed and self.link.armed:  # this folder flew it when its process died: land it first
+            self.log("resuming: this run folder took the vehicle and never handed it back, and it is armed: "
+                     f"the termination action ({p.termination}) first")
+            assert self.pilot is not None
+            self.pilot.make_safe(timeout_s=60.0)
+            self._require_disarmed("resume")
+            self.link.close()  # and fly on from a fresh connection, as every flight starts (a flight's
+            self.link = self._open_link(key)  # numbers do not depend on what the link saw before it)
+            self.link.request_time(p.params.timeout)
         if self.vision is not None:  # the camera's position to the vehicle from now on, at every link read
             self.vision.start(self.link, int(np.asarray(seeds).reshape(-1)[0]) if np.size(seeds) else 0)
             self.link.on_pump = self.vision.service
@@ -180,12 +208,16 @@ class MavlinkRig:
         self._scoring = False
         self._flags = {"link": 0.0, "tracking": 0.0}
         self._save_originals()
+        if resumed:  # what the dead process's abort would have done: the vehicle's own gains back
+            failed = self.restore()
+            if failed:
+                raise RigError(f"resuming: the originals {', '.join(failed)} not confirmed by the vehicle",
+                               rig=self.name, hint="link quality; or restore by hand: esm rig restore RUN_DIR")
         self.pacer = Pacer(p.clock, self.link, lockstep=p.lockstep, patience_s=p.link.telemetry_timeout)
         self._quiet_gc()
         self._schedule()
         self._seeds = [int(x) for x in np.asarray(seeds).reshape(-1)]
-        self.pilot = Pilot(self, self.link)
-        if p.seed_param:  # a simulated vehicle starts the flight from its seed, at the start pose
+        if p.seed_param and flies:  # a simulated vehicle starts the flight from its seed, at the start pose
             self._require_disarmed("restart the simulated vehicle from its seed")
             self._set_param(p.seed_param, float(self._seeds[0] % (1 << 24)))
             self.link.request_heartbeat(p.params.timeout)  # its mode after the restart
@@ -202,6 +234,16 @@ class MavlinkRig:
                              timeout_s=self.profile.params.timeout, retries=0) is None:
             raise RigError(problem, rig=self.name, hint="MAVLink 2 signing: the key is a 32-byte file, 64 hex "
                                                         "digits or a passphrase (docs/real-vehicles.md)")
+
+    def _open_link(self, key: bytes | None) -> VehicleLink:
+        """A new connection to the vehicle (opened: its heartbeat heard) and a pilot for it."""
+        p = self.profile
+        link = VehicleLink(p.connection, sysid=p.system_id, compid=p.component_id, gcs_sysid=p.gcs_system_id,
+                           gcs_compid=p.gcs_component_id, signing_key=key, log=self.log, rig_name=self.name)
+        self.link = link  # closed by close() even if it never opens
+        link.open(p.link.connect_timeout)
+        self.pilot = Pilot(self, link)
+        return link
 
     def set_run_context(self, context: RunContext) -> None:
         """Keep the saved originals and `rig.log` in the run's folder (`esm.rigs.base.RunFolderRig`)."""
@@ -279,6 +321,7 @@ class MavlinkRig:
     def reset(self, vehicles: np.ndarray) -> None:
         """Fly back to the start pose, land and disarm (blocking; RigError after 120 s)."""
         assert self.pilot is not None and self.pacer is not None
+        self._take()
         self.pilot.begin_reset()
         deadline = time.perf_counter() + 120.0
         self.pacer.label = "reset"
@@ -292,6 +335,8 @@ class MavlinkRig:
 
     def step(self, commands: Commands, signals: np.ndarray, dt_s: float) -> list[RigEvent]:
         assert self.pilot is not None and self.pacer is not None and self.link is not None
+        if not self._took:
+            self._take()
         activity = Activity(int(commands.activity[0]))
         sp = commands.setpoint[:, 0]
         self.tick_s = dt_s
@@ -467,8 +512,29 @@ class MavlinkRig:
         if self.link.armed:
             raise RigError(f"refusing to {what} while the vehicle is armed", rig=self.name)
 
+    def _take(self) -> None:
+        """This process takes the vehicle (before its first command that changes it): recorded on
+        the host (`esm.rigs.mavlink.custody`) until the vehicle is handed back; from now on the
+        rig's close and abort make it safe and restore its originals."""
+        if self._took:
+            return
+        if not self._flies:
+            raise RigError("this connection flies nothing (rig check/restore): refusing to command the vehicle",
+                           rig=self.name)
+        assert self.run_dir is not None
+        path = custody.take(self.profile.connection, self.profile.system_id, self.run_dir, self.name)
+        self._took = True
+        self.log(f"took the vehicle (until it is handed back: {path})")
+
+    def hand_back(self) -> None:
+        """The vehicle is disarmed and its originals confirmed: drop this folder's custody record."""
+        assert self.run_dir is not None
+        if custody.release(self.profile.connection, self.profile.system_id, self.run_dir):
+            self.log("handed the vehicle back (originals confirmed)")
+
     def _set_param(self, name: str, value: float) -> None:
         assert self.link is not None
+        self._take()
         got = self.link.param_set(name, value, self.profile.params.timeout, self.profile.params.retries)
         if got is None:
             raise RigError(f"PARAM_SET {name} = {value:.6g} not confirmed by the vehicle after "
@@ -540,14 +606,20 @@ class MavlinkRig:
         self._make_safe()
 
     def _make_safe(self) -> list[int]:
+        """The termination action and the originals -- only for a vehicle this process took: one
+        it never armed nor changed (someone else's, or `esm rig check`'s) is left as it is."""
         if self._aborted or self.link is None:
             return []
         self._aborted = True
+        if not self._took:
+            self.log("hang up: this process did not take the vehicle; nothing commanded")
+            return []
         with holding_signals(self.log) as held:
             try:
                 if self.pilot is not None:
                     self.pilot.make_safe(timeout_s=60.0)
-                self.restore()
+                if not self.restore() and not self.link.armed:
+                    self.hand_back()
             except Exception as exc:  # abort runs on exit paths: report, never mask the first error
                 self.log(f"abort: {type(exc).__name__}: {exc}")
         return held
