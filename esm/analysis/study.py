@@ -171,6 +171,7 @@ class StudyRun:
     def __init__(self, loaded: LoadedStudy, folder: Path, executor: str = "local", *, resume: bool = False,
                  progress: Any = None):
         self.loaded, self.folder, self.progress = loaded, Path(folder), progress
+        self._refuse_pool_for_one_vehicle(executor)
         self._init_folder(resume)
         self.pool: Pool = make_pool(executor)
         self.runs = study_layout(loaded, self.folder)
@@ -179,6 +180,17 @@ class StudyRun:
         self.total = len(self.runs) * (2 if s.generalisation else 1) + (len(s.sensitivity.grids) if s.sensitivity
                                                                          and sens_runs else 0)
         self.failed: list[tuple[str, str]] = []
+
+    def _refuse_pool_for_one_vehicle(self, executor: str) -> None:
+        """A pool runs several of the study's tasks at once: refused when a task's mission flies on
+        an exclusive rig (one vehicle, real time: `RigCapabilities.exclusive`)."""
+        if executor == "local":
+            return
+        from esm.mission.load import load_mission
+        from esm.rigs.profiles import refuse_pool_for_exclusive
+
+        for m in self.loaded.mission_paths():
+            refuse_pool_for_exclusive(load_mission(m).mission.rig, m, executor)
 
     def _init_folder(self, resume: bool) -> None:
         meta_path = self.folder / "study.json"

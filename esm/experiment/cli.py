@@ -83,6 +83,10 @@ def run_experiments(args: argparse.Namespace, open_telemetry: Callable[..., Any]
     from esm.experiment.progress import NoticeExecutor, RunProgress
 
     rig = getattr(args, "rig", None)
+    if rig is None and args.executor != "local":  # before a pool or a Dask client is started
+        from esm.rigs.profiles import refuse_pool_for_exclusive
+
+        refuse_pool_for_exclusive(loaded.mission.rig, args.file.resolve(), args.executor)
     executor = NoticeExecutor(make_executor(args.executor, rig=rig), quiet=args.quiet)
     telemetry = None
     summaries = []

@@ -117,7 +117,7 @@ class ExperimentRun:
         self.progress = progress
         self.telemetry = telemetry
         self._cum_gen = 0  # generations over all stages so far (the `generation` timeline of telemetry)
-        from esm.rigs.profiles import check_rig, open_rig
+        from esm.rigs.profiles import check_rig, open_rig, refuse_pool_for_exclusive
 
         self.rig_name = rig or self.loaded.mission.rig
         if rig is not None:  # `esm run --rig NAME`: the mission's rig is replaced for this run
@@ -126,7 +126,10 @@ class ExperimentRun:
         self.rig_profile = check_rig(self.loaded.mission.rig, self.mission_path,
                                      None if rig is not None else self.loaded.source.where(("rig",)))
         #: the genome the optimiser tunes (names, units, initialisation box): the rig's
-        self.gain_space = open_rig(self.loaded.mission.rig, self.mission_path).gain_space
+        rig_spec = open_rig(self.loaded.mission.rig, self.mission_path)
+        self.gain_space = rig_spec.gain_space
+        refuse_pool_for_exclusive(self.loaded.mission.rig, self.mission_path, getattr(executor, "name", "local"),
+                                  rig_spec.capabilities)  # one vehicle: never flown from a pool
         self.store = RunStore(folder)
         self.folder = self.store.folder
         # real-vehicle rigs keep what they change (original parameters, their log) in the run folder

@@ -105,6 +105,13 @@ class RigCapabilities:
     events: tuple[str, ...] = field(default_factory=tuple)
     self_paced: bool = False
 
+    @property
+    def exclusive(self) -> bool:
+        """One vehicle (`max_batch` 1) or the wall clock (`realtime`): the rig is flown from one
+        process at a time -- experiments and studies refuse a pool executor for it (two processes
+        would fly one vehicle at once)."""
+        return self.max_batch == 1 or self.realtime
+
 
 @runtime_checkable
 class Rig(Protocol):

@@ -76,6 +76,19 @@ def find_profile(name: str, mission_path: Path, where: Location | None = None) -
     raise EsmError(Problem(where, "rig", text) if where is not None else text)
 
 
+def refuse_pool_for_exclusive(rig_name: str, mission_path: Path, executor: str, capabilities: Any = None) -> None:
+    """EsmError when `executor` (not `local`) would fly the mission's rig `rig_name` from several
+    processes and the rig is `RigCapabilities.exclusive` (one vehicle, or real time), whatever
+    its name. `capabilities`: the rig's, if already opened."""
+    if executor == "local":
+        return
+    caps = capabilities if capabilities is not None else open_rig(rig_name, mission_path).capabilities
+    if caps.exclusive:
+        raise EsmError(f"--executor {executor}: {mission_path} flies on rig '{rig_name}', which flies one vehicle "
+                       f"(max_batch {caps.max_batch}{', real time' if caps.realtime else ''}) -- several processes "
+                       "would fly it at once; use --executor local")
+
+
 def open_rig(name: str, mission_path: Path, where: Location | None = None) -> Any:
     """The rig of profile `name` for the mission at `mission_path` (validated, not connected)."""
     return _build(load_yaml(find_profile(name, mission_path, where)))
