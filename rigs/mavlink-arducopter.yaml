@@ -14,6 +14,8 @@
 # PSC_D_VEL_P; wiki PR 7521: PSC_NE_POS_P and PSC_D_POS_P). The 4.7 PSC_D_ACC_* ranges are the
 # 3.6-4.6 ranges divided by 10 (the conversion); for PSC_D_ACC_D the same scaling is assumed.
 # The firmware version comes from AUTOPILOT_VERSION; a name the vehicle lacks stops the preflight.
+# `firmware:` says which version's names the run's gain space (stored with the run before the
+# vehicle is connected) carries; connect refuses a vehicle whose version maps to other names.
 plugin: mavlink
 name: mavlink-arducopter
 doc: ArduCopter (SITL or real) over MAVLink 2; ATC_RAT_* and PSC_* tunables.
@@ -62,6 +64,7 @@ allowed_modes: [STABILIZE, ALT_HOLD, LOITER, GUIDED, LAND]
 #   recover_after_frames: 2
 #   led_above_centre: 4 cm
 #   position_std: 1 mm
+firmware: null                       # REQUIRED before a run: your vehicle's version, e.g. "4.6" or "4.7" (esm rig check prints it)
 tunables:
   - {gene: roll_P, param: ATC_RAT_RLL_P, min: 0.01, max: 0.5, unit: 's/rad', source: 'AC_AttitudeControl_Multi.cpp @Range'}
   - {gene: roll_I, param: ATC_RAT_RLL_I, min: 0.01, max: 2.0, unit: '1/rad'}

@@ -109,12 +109,15 @@ def test_hand_tuned_flies_on_the_sim_vehicle_and_is_refused_for_an_autopilots_ga
     assert f"loaded PID_RLL_P={HAND_TUNED[0]:.6g}" in log
     # ArduCopter's parameters are the genes scaled into its own boxes: no hand-tuned set there
     assert load_profile(ROOT / "rigs" / "mavlink-sim.yaml").gain_space().paper_genes
-    assert not load_profile(ROOT / "rigs" / "mavlink-arducopter.yaml").gain_space().paper_genes
+    from esm.rigs.mavlink.wire import FirmwareVersion
+
+    assert not load_profile(ROOT / "rigs" / "mavlink-arducopter.yaml").gain_space(FirmwareVersion(4, 7, 0)).paper_genes
     from esm.cli import _gains
     from esm.errors import EsmError
 
     with pytest.raises(EsmError, match="not the paper's gains unscaled"):
-        _gains("hand_tuned", load_profile(ROOT / "rigs" / "mavlink-arducopter.yaml").gain_space())
+        _gains("hand_tuned",
+               load_profile(ROOT / "rigs" / "mavlink-arducopter.yaml").gain_space(FirmwareVersion(4, 7, 0)))
 
 
 def test_criterion_terminated_attempt_and_out_of_box_gains_refused(shared_vehicle: Vehicle, run_dir: Path,

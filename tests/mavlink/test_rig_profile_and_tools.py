@@ -74,6 +74,53 @@ def test_arducopter_names_follow_the_firmware_version() -> None:
         profile.resolved(FirmwareVersion(3, 5, 0))
 
 
+def test_the_gain_space_is_named_for_the_firmware_flown(shared_vehicle: Vehicle, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """`firmware:` names the gain space a run stores before any vehicle is connected; without it a
+    profile that names parameters per version has no gain space (never the newest by default),
+    and connect refuses a vehicle whose version maps to other parameters."""
+    text = (ROOT / "rigs" / "mavlink-arducopter.yaml").read_text()
+    names = {}
+    for version in ("4.6", "4.7"):
+        path = tmp_path / f"ac{version}.yaml"
+        path.write_text(text.replace("firmware: null", f'firmware: "{version}"'))
+        names[version] = MavlinkRig.from_profile(load_yaml(path)).gain_space.names[9:12]
+    assert names == {"4.6": ("PSC_ACCZ_P", "PSC_ACCZ_I", "PSC_ACCZ_D"),
+                     "4.7": ("PSC_D_ACC_P", "PSC_D_ACC_I", "PSC_D_ACC_D")}
+    with pytest.raises(EsmError, match=r"name parameters per firmware version.*set `firmware:`"):
+        _ = MavlinkRig.from_profile(load_yaml(ROOT / "rigs" / "mavlink-arducopter.yaml")).gain_space
+    out = tmp_path / "run"
+    assert main(["run", str(ROOT / "missions" / "ose.yaml"), "--rig", str(ROOT / "rigs" / "mavlink-arducopter.yaml"),
+                 "--out", str(out)]) == 2
+    assert "set `firmware:`" in capsys.readouterr().err and not out.exists()
+    (tmp_path / "bad.yaml").write_text(text.replace("firmware: null", "firmware: 4.10"))
+    with pytest.raises(EsmError, match=r'firmware: write the version as a string, e.g. firmware: "4.1"'):
+        load_profile(tmp_path / "bad.yaml")
+    # the sim vehicle reports 0.1.0: a profile naming its roll_P per version, pinned to 0.2 or to 0.1
+    sim = write_profile(tmp_path / "sim", shared_vehicle.port).read_text()
+    one = "  - {gene: roll_P, param: PID_RLL_P, min: 0, max: 1145.92, scale: 1, offset: 0, unit: 'PWM/rad'}\n"
+    assert one in sim
+    per_version = ("  - {gene: roll_P, unit: 'PWM/rad', versions: {'0.0': {param: PID_RLL_P, min: 0, max: 1145.92, "
+                   "scale: 1, offset: 0}, '0.2': {param: PID_RLL_X, min: 0, max: 1145.92, scale: 1, offset: 0}}}\n")
+    for pinned, ok in (("0.2", False), ("0.1", True)):
+        path = tmp_path / f"sim{pinned}.yaml"
+        path.write_text(sim.replace(one, per_version) + f'firmware: "{pinned}"\n')
+        rig = MavlinkRig.from_profile(load_yaml(path))
+        assert rig.gain_space.names[0] == ("PID_RLL_X" if pinned == "0.2" else "PID_RLL_P")
+        rig.set_run_context(RunContext(tmp_path / f"run{pinned}"))
+        try:
+            if ok:
+                rig.connect(1, np.array([0]), flies=False)
+                assert rig.gain_space.names[0] == "PID_RLL_P" and rig.tunables[0][0] == "PID_RLL_P"
+            else:
+                with pytest.raises(RigError, match=r"runs firmware 0\.1\.0, the profile's gain space is named for "
+                                                   r"firmware 0\.2: PID_RLL_P where the profile says PID_RLL_X"):
+                    rig.connect(1, np.array([0]), flies=False)
+        finally:
+            rig.close()
+        assert (tmp_path / f"run{pinned}" / ORIGINALS).is_file() == ok  # refused before anything was read
+
+
 def test_profile_errors_are_located(tmp_path: Path) -> None:
     bad = write_profile(tmp_path, 5760, termination="explode", telemetry_rat="{}")
     with pytest.raises(EsmError) as err:

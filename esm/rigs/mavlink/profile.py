@@ -42,6 +42,10 @@ Keys (units written out, as in every profile; `MavlinkProfile` below is the auth
                     position_std; esm.rigs.mavlink.vision)
   tunables          the gain space: one entry per gene in genome order (esm.control.gains),
                     its autopilot parameter, unit and bounds per firmware version
+  firmware          the firmware version the run's gain space is named for (e.g. "4.6"):
+                    needed when the tunables name parameters per version (the gain space is
+                    stored with the run before any vehicle is connected); connect refuses a
+                    vehicle whose reported version maps to other parameters, or none
 A gene g in the genome box (0, upper] becomes the parameter value `offset + scale * g`;
 without explicit scale/offset the box maps linearly onto [min, max] of the parameter.
 """
@@ -223,6 +227,19 @@ class MavlinkProfile(_M):
     allowed_modes: tuple[str, ...] = ("STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "LAND")
     vision_position: VisionProfile | None = None  # esm.rigs.mavlink.vision: VISION_POSITION_ESTIMATE forwarding
     tunables: list[Tunable]
+    firmware: str | None = None
+
+    @field_validator("firmware", mode="before")
+    @classmethod
+    def _firmware(cls, value: Any) -> Any:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            raise ValueError(f'write the version as a string, e.g. firmware: "{value}" (unquoted, 4.10 reads as 4.1)')
+        if isinstance(value, str):
+            try:
+                FirmwareVersion.parse(value)
+            except ValueError:
+                raise ValueError(f"expected a version such as \"4.7\" or \"4.6.2\", got {value!r}") from None
+        return value
 
     @field_validator("tether_margin")
     @classmethod
@@ -259,9 +276,43 @@ class MavlinkProfile(_M):
             out.append((s.param, s.min, s.max, scale, offset))
         return out
 
+    def per_version(self) -> bool:
+        """Some tunable names its parameter per firmware version."""
+        return any(t.versions is not None for t in self.tunables)
+
+    def named_for(self) -> FirmwareVersion | None:
+        """The version a gain space without a connected vehicle is named for: `firmware`; None
+        when every tunable has one parameter; EsmError when the names depend on the version and
+        `firmware` is not given (never the newest mapping by default)."""
+        if self.firmware is not None:
+            return FirmwareVersion.parse(self.firmware)
+        if self.per_version():
+            raise EsmError(f"rig profile {self.name}: its tunables name parameters per firmware version, so the "
+                           "run's gain space depends on the vehicle's; set `firmware:` to the vehicle's version "
+                           "(esm rig check prints it)")
+        return None
+
+    def for_vehicle(self, version: FirmwareVersion | None) -> list[tuple[str, float, float, float, float]]:
+        """`resolved` for the vehicle's reported `version`, which must map every tunable as
+        `firmware` does (the run's gain space is named for it); EsmError otherwise, and when a
+        per-version profile's vehicle reports no version."""
+        if version is None and self.per_version():
+            raise EsmError("the vehicle reported no firmware version (no AUTOPILOT_VERSION answer), and the "
+                           "profile's tunables name parameters per version")
+        got = self.resolved(version)
+        if self.per_version() and self.firmware is not None:
+            named = self.resolved(FirmwareVersion.parse(self.firmware))
+            differ = [(a[0], b[0]) for a, b in zip(named, got, strict=True) if a != b]
+            if differ:
+                raise EsmError(f"the vehicle runs firmware {version}, the profile's gain space is named for firmware "
+                               f"{self.firmware}: {differ[0][1]} where the profile says {differ[0][0]} ({len(differ)} "
+                               f'tunables differ in name or bounds); set firmware: "{version}" for a new run')
+        return got
+
     def gain_space(self, version: FirmwareVersion | None = None) -> GainSpace:
-        """The genome box (gene units) named by the vehicle's parameters, for `version`."""
-        res = self.resolved(version)
+        """The genome box (gene units) named by the vehicle's parameters, for `version` (None:
+        `named_for()`)."""
+        res = self.resolved(version if version is not None else self.named_for())
         lower = tuple(max(0.0, (lo - off) / sc) if sc > 0 else 0.0 for _, lo, _, sc, off in res)
         upper = tuple((hi - off) / sc if sc > 0 else 0.0 for _, _, hi, sc, off in res)
         # parameter = gene (scale 1, offset 0, the genes in genome order): the vehicle runs the

@@ -95,8 +95,8 @@ class MavlinkRig:
         self.link: VehicleLink | None = None
         self.run_dir: Path | None = None
         self.version: FirmwareVersion | None = None
-        self.tunables: list[tuple[str, float, float, float, float]] = profile.resolved(None) \
-            if all(t.versions is None for t in profile.tunables) else []
+        self.tunables: list[tuple[str, float, float, float, float]] = [] \
+            if profile.per_version() and profile.firmware is None else profile.resolved(profile.named_for())
         self.originals: dict[str, float] | None = None
         self.on_vehicle: dict[str, float] = {}
         self.tether_m, self.attach_m = math.inf, 0.0
@@ -182,8 +182,8 @@ class MavlinkRig:
         self.version = FirmwareVersion.decode(raw) if raw is not None else None
         self.log(f"autopilot version {self.version}")
         self.link.request_time(p.params.timeout)
-        try:
-            self.tunables = p.resolved(self.version)
+        try:  # the ones the run's gain space is named for, or refused before anything is read or written
+            self.tunables = p.for_vehicle(self.version)
         except Exception as exc:
             raise RigError(str(exc), rig=self.name) from None
         resumed = self._took
