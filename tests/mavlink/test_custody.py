@@ -120,7 +120,7 @@ def test_a_vehicle_someone_else_armed_is_left_as_it_is(tmp_path: Path, capsys: p
 
 def test_a_vehicle_held_by_another_run_folder_is_refused_until_restored(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    v = Vehicle()
+    v = Vehicle(seed=5)
     try:
         profile = write_profile(tmp_path / "rigs", v.port)
         held = tmp_path / "crashed"
@@ -143,6 +143,9 @@ def test_a_vehicle_held_by_another_run_folder_is_refused_until_restored(
         assert not record.exists()
         assert main(["rig", "check", str(profile), "--out", str(tmp_path / "check")]) == 0
         capsys.readouterr()
+        other = Pilot(v.port)
+        assert other.param("SIM_SEED") == 5  # a check only looks: the sim vehicle was not restarted
+        other.close()
         record.write_text("{not json")
         assert main(["rig", "check", str(profile), "--out", str(tmp_path / "check2")]) == 2
         assert "damaged custody record" in capsys.readouterr().err
