@@ -37,8 +37,8 @@ import numpy as np
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: modules that define numba-compiled functions (a test checks that none is missing)
 COMPILED_MODULES: tuple[str, ...] = (
-    "esm.jit", "esm.angles", "esm.fitness.appendix_a", "esm.mission.guardvm", "esm.rigs.sim.kernel",
-    "esm.rigs.sim.lanes", "esm.rigs.sim.pipeline", "esm.rigs.sim.rigid_body",
+    "esm.jit", "esm.angles", "esm.engine.tickvm", "esm.fitness.appendix_a", "esm.mission.guardvm",
+    "esm.rigs.sim.kernel", "esm.rigs.sim.lanes", "esm.rigs.sim.pipeline", "esm.rigs.sim.rigid_body",
 )
 
 

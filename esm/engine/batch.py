@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from esm.angles import wrap_nearest_np
+from esm.engine import tickvm
 from esm.engine.clock import Clock, RealTimeClock, SimClock
 from esm.engine.machine import borrow_machine, fire, return_machine
 from esm.engine.observer import Observer
@@ -54,6 +55,24 @@ _SCREEN_EXCLUDED = frozenset({_I["t_state"]})  # differs per owning state: never
 _SP_POS = slice(_I["n_sp"], _I["h_sp"] + 1)
 _ERR_POS = slice(_I["err_n"], _I["err_h"] + 1)
 _BIG = np.iinfo(np.int32).max
+#: the per-tick path of a batch up to this size on a rig without a compiled pipeline runs the
+#: engine's rows and guards compiled (`esm.engine.tickvm`): numpy's per-call overhead on rows this
+#: short is most of the engine's cost (assumed bound: the compiled loop is per vehicle, numpy's
+#: overhead per row, so a large batch gains nothing)
+TICK_VM_MAX_BATCH = 64
+
+
+@dataclass
+class _TickVM:
+    """The compiled per-tick path's program and scratch (`esm.engine.tickvm`)."""
+
+    ids: np.ndarray  # (P,) global transition id of each local id of the program
+    program: CompiledProgram  # every leaf's transitions, packed with `bits`
+    bits: dict[str, int]  # event name -> its bit
+    events: np.ndarray  # (N,) int64: the bits raised this tick
+    fired: np.ndarray  # (N,) int64: local id that fired, -1
+    stack: np.ndarray  # guard VM scratch
+    slew: np.ndarray  # (4,) the largest setpoint step per tick
 
 
 @dataclass
@@ -75,7 +94,7 @@ class BatchEngine:
     """Runs one mission stage for a batch of vehicles on a rig."""
 
     def __init__(self, loaded: LoadedMission, rig: Rig, batch: int, *, stage: str | None = None,
-                 clock: Clock | None = None, observers: Sequence[Observer] = ()):
+                 clock: Clock | None = None, observers: Sequence[Observer] = (), tick_vm: bool | None = None):
         self.loaded = loaded
         self.tree: StateTree = loaded.tree(stage)
         mission = loaded.mission
@@ -152,6 +171,22 @@ class BatchEngine:
         self.observers = list(observers)
         self._sampled = [(obs, np.asarray(obs.vehicles, dtype=np.int64)) for obs in self.observers
                          if len(obs.vehicles)]
+        if tick_vm is None:
+            tick_vm = batch <= TICK_VM_MAX_BATCH and not isinstance(rig, CompiledRig)
+        self._vm = self._tick_vm() if tick_vm else None
+
+    def _tick_vm(self) -> _TickVM | None:
+        """The compiled per-tick path (`tick_vm`), or None when the mission raises more events
+        than an int64 has bits."""
+        names = sorted(self._events)
+        if len(names) > 62:
+            return None
+        bits = {name: 1 << k for k, name in enumerate(names)}
+        plan = self._plan(tuple(range(len(self.leaves))))
+        program = pack_program(plan.ids, plan.rank, plan.applies, self.transitions, self._guards,
+                               self._owner_depth, bits)
+        return _TickVM(plan.ids, program, bits, np.zeros(self.n, np.int64), np.full(self.n, -1, np.int64),
+                       np.zeros(max(len(program.ops), 1)), np.ascontiguousarray(self._slew.ravel()))
 
     # -- lifecycle -------------------------------------------------------------------------------
 
@@ -254,6 +289,9 @@ class BatchEngine:
         events = self.rig.step(self.commands, self.values, self.dt_s)
         now = self.clock.tick()
         self.ticks += 1
+        if self._vm is not None:
+            self._tick_compiled(events, now)
+            return
         v = self.values
         v[_I["t_mission"]] = now
         np.subtract(now, self.attempt_start, out=v[_I["t_attempt"]])
@@ -280,6 +318,37 @@ class BatchEngine:
         for name in self._raised:
             self._events[name][:] = False
         self._raised.clear()
+
+    def _tick_compiled(self, events: list[RigEvent], now: float) -> None:
+        """`tick` after the rig's step on the compiled path (`esm.engine.tickvm`): the same rows,
+        records and firings as the numpy path, in the same order."""
+        vm = self._vm
+        assert vm is not None
+        v = self.values
+        tickvm.rows(v, self.target, vm.slew, self.attempt_start, now)
+        raised = False
+        for ev in events:
+            if ev.name not in self._declared_events:
+                self._undeclared(ev)
+            self.records[ev.vehicle].events.append((now, ev.name))
+            bit = vm.bits.get(ev.name)
+            if bit is not None:
+                vm.events[ev.vehicle] |= bit
+                raised = True
+        if self._sampled:
+            truth = self._truth_rig.truth if self._truth_rig is not None else None
+            t_s = np.array([now])
+            for obs, idx in self._sampled:
+                obs.on_samples(self, t_s, v[None, :, idx], None if truth is None else truth[None, :, idx])
+        plan = self._plan()  # the occupied leaves' plan: the t_state clock the numpy path leaves
+        p = vm.program
+        if tickvm.first_holding(v, self.entered_at, self.leaf, self.running, vm.events, now,
+                                plan.timed[-1][0] if plan.timed else -1, p.order, p.ops, p.args, p.starts,
+                                p.depth, p.event_mask, p.fast, p.fast_n, vm.stack, vm.fired):
+            for vehicle in np.flatnonzero(vm.fired >= 0).tolist():
+                self._fire(vehicle, int(vm.ids[vm.fired[vehicle]]), now)
+        if raised:
+            vm.events[:] = 0
 
     def _undeclared(self, ev: RigEvent) -> None:
         from esm.errors import RigError
