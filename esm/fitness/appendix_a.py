@@ -119,6 +119,24 @@ def f_cycle(
     return fp + fh + fpsi + fa + fvh + fvv + fw + fl
 
 
+@hot(fastmath=False, error_model="numpy")
+def accumulate(
+    parts: np.ndarray,
+    err_n: float, err_e: float, err_h: float, err_yaw: float,
+    err_roll: float, err_pitch: float,
+    vn: float, ve: float, vv: float, p: float, q: float,
+    n_saturated: float, table: np.ndarray,
+) -> float:
+    """Add one cycle's `components` to the running totals `parts: (8,)` (in place, `parts +=
+    terms` as numpy adds) and return their sum as numpy's `parts.sum()` sums eight floats
+    (pairwise: ((p0 + p1) + (p2 + p3)) + ((p4 + p5) + (p6 + p7))): a rig that scores on the host
+    tick by tick (the MAVLink rig) in one call."""
+    terms = components(err_n, err_e, err_h, err_yaw, err_roll, err_pitch, vn, ve, vv, p, q, n_saturated, table)
+    for k in range(8):
+        parts[k] = parts[k] + terms[k]
+    return ((parts[0] + parts[1]) + (parts[2] + parts[3])) + ((parts[4] + parts[5]) + (parts[6] + parts[7]))
+
+
 # ---------------------------------------------------------------- numpy twin (vectorised)
 
 def score_np(e: np.ndarray, lim: float, core: float) -> np.ndarray:

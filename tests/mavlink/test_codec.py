@@ -95,3 +95,20 @@ def test_a_connections_own_dialect_through_speed_up() -> None:
     fast.robust_parsing = True
     got = fast.parse_buffer(data) or []
     assert _fields(got) == _fields(_parse(dialect.MAVLink, data)) and type(got[0]).__module__ == dialect.__name__
+
+
+def test_send_fields_writes_what_pymavlink_sends_for_the_message() -> None:
+    # the fast messages without a message object; arrays, strings and signed links through pymavlink's
+    for key in (None, bytes(range(32))):
+        ref, fast = _Sink(), _Sink()
+        m_ref, m_fast = mav.MAVLink(ref, srcSystem=1, srcComponent=1), FastMAVLink(fast, srcSystem=1, srcComponent=1)
+        if key is not None:
+            for m in (m_ref, m_fast):
+                m.signing.secret_key, m.signing.sign_outgoing, m.signing.timestamp = key, True, 1
+        for msg in _messages() * 2:  # twice: the sequence numbers wrap the same way
+            m_ref.send(msg)
+            args = (getattr(msg, f"_{name}_raw", getattr(msg, name)) for name in msg.fieldnames)  # strings: as given
+            m_fast.send_fields(type(msg), *args)
+        assert bytes(fast.data) == bytes(ref.data)
+        assert (m_fast.seq, m_fast.total_packets_sent, m_fast.total_bytes_sent) == (
+            m_ref.seq, m_ref.total_packets_sent, m_ref.total_bytes_sent)

@@ -8,6 +8,8 @@ import pytest
 from esm.angles import wrap_up as wrap
 from esm.fitness.appendix_a import (
     DEFAULT_LIMITS,
+    accumulate,
+    components,
     components_np,
     f_cycle,
     f_cycle_np,
@@ -109,3 +111,15 @@ def test_the_fitness_table_holds_the_limits_and_the_slopes_of_each_pair():
         for e in np.linspace(0.0, 1.5 * lim, 301):
             assert score_scaled(e, lim, core, table[1, j], table[1, j + 1]) == pytest.approx(
                 score(e, lim, core), abs=1e-15)
+
+
+def test_accumulate_adds_the_components_and_sums_as_numpy() -> None:
+    # the MAVLink rig's one call per scored tick: parts += components(...), return parts.sum()
+    table = TABLE
+    rng = np.random.default_rng(7)
+    parts, ref = np.zeros(8), np.zeros(8)
+    for _ in range(3000):
+        args = [*(rng.normal(size=11) * rng.choice([0.01, 0.3, 3.0])).tolist(), float(rng.integers(0, 5))]
+        total = accumulate(parts, *args, table)
+        ref += components(*args, table)
+        assert np.array_equal(parts, ref) and total == ref.sum()

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import struct
 import sys
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from typing import TYPE_CHECKING, Any
 
 from esm.rigs.mavlink.wire import mav
@@ -54,7 +54,7 @@ def _crc(data: bytes, extra: int) -> int:
 class _Spec:
     """How one message class is decoded and packed on the fast path."""
 
-    __slots__ = ("cls", "extra", "get", "msg_id", "names", "pack", "size", "template", "unpack")
+    __slots__ = ("cls", "extra", "get", "msg_id", "names", "pack", "size", "template", "unpack", "wire")
 
     def __init__(self, cls: Any):
         self.cls = cls
@@ -65,6 +65,8 @@ class _Spec:
         self.pack = cls.unpacker.pack
         self.names = tuple(cls.ordered_fieldnames)  # the wire's order: what `unpack` returns
         self.get = attrgetter(*self.names)
+        #: the constructor's arguments (`cls.fieldnames` order) in the wire's order
+        self.wire = itemgetter(*(list(cls.fieldnames).index(n) for n in self.names))
         # what the class's constructor sets besides the fields and what decoding overwrites
         proto = cls(*[0] * len(self.names))
         self.template = {k: v for k, v in vars(proto).items()
@@ -152,7 +154,27 @@ class _Fast(_Base):  # type: ignore[misc,valid-type]
         if spec is None or force_mavlink1 or self.signing.sign_outgoing or self.send_callback is not None:
             super().send(mavmsg, force_mavlink1=force_mavlink1)
             return
-        payload = spec.pack(*spec.get(mavmsg))
+        payload, crc, head = self._frame(spec, spec.pack(*spec.get(mavmsg)))
+        mavmsg._payload, mavmsg._crc = payload, crc
+        mavmsg._header = self._dialect.MAVLink_header(spec.msg_id, 0, 0, len(payload), head[4], self.srcSystem,
+                                                      self.srcComponent)
+        buf = head + payload + _CRC.pack(crc)
+        mavmsg._msgbuf = bytearray(buf)
+        self.file.write(buf)
+
+    def send_fields(self, cls: Any, *fields: Any) -> None:
+        """Write what `self.send(cls(*fields))` writes (`fields` in the constructor's order), without
+        building the message object: for what the link sends every tick (SYSTEM_TIME,
+        SET_POSITION_TARGET_LOCAL_NED, the vehicle's telemetry)."""
+        spec = _spec_for_class(cls)
+        if spec is None or self.signing.sign_outgoing or self.send_callback is not None:
+            self.send(cls(*fields))
+            return
+        payload, crc, head = self._frame(spec, spec.pack(*spec.wire(fields)))
+        self.file.write(head + payload + _CRC.pack(crc))
+
+    def _frame(self, spec: _Spec, payload: bytes) -> tuple[bytes, int, bytes]:
+        """The trimmed payload, CRC and header of the next unsigned MAVLink 2 frame (counted)."""
         plen = len(payload)
         while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 cuts trailing zeros (pymavlink's rule)
             plen -= 1
@@ -160,15 +182,10 @@ class _Fast(_Base):  # type: ignore[misc,valid-type]
         head = _HEADER.pack(_MARKER, plen, 0, 0, self.seq, self.srcSystem, self.srcComponent,
                             spec.msg_id & 0xFFFF, spec.msg_id >> 16)
         crc = _crc(head[1:] + payload, spec.extra)
-        buf = head + payload + _CRC.pack(crc)
-        mavmsg._payload, mavmsg._crc = payload, crc
-        mavmsg._header = self._dialect.MAVLink_header(spec.msg_id, 0, 0, plen, self.seq, self.srcSystem,
-                                                      self.srcComponent)
-        mavmsg._msgbuf = bytearray(buf)
-        self.file.write(buf)
         self.seq = (self.seq + 1) % 256
         self.total_packets_sent += 1
-        self.total_bytes_sent += len(buf)
+        self.total_bytes_sent += len(head) + plen + 2
+        return payload, crc, head
 
 
 _FAST_CLASSES: dict[type, type] = {}

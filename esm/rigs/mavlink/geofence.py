@@ -78,6 +78,8 @@ class Fence:
     def clamp(self, n: float, e: float, h: float) -> tuple[float, float, float]:
         """The nearest-ish point of the fenced set (module docstring); finite inputs only (a
         non-finite coordinate is replaced by the ball's centre, clipped into the box)."""
+        if self.contains(n, e, h, tol=0.0):  # inside already (the first pass below returns it unchanged)
+            return n, e, h
         cn, ce, ch = 0.0, 0.0, self.attach_m
         centre = (_clip(cn, self.n_m), _clip(ce, self.e_m), _clip(ch, self.h_m))
         if not all(math.isfinite(x) for x in (n, e, h)):

@@ -34,7 +34,7 @@ import numpy as np
 
 from esm.errors import RigError
 from esm.rigs.mavlink.codec import speed_up
-from esm.rigs.mavlink.wire import FORCE_MAGIC, CopterMode, mav, mavutil
+from esm.rigs.mavlink.wire import FORCE_MAGIC, POSITION_YAW_MASK, CopterMode, mav, mavutil
 
 
 def _command_long(m: Any, *, sysid: int, compid: int, command: int, confirmation: int,
@@ -353,6 +353,17 @@ class VehicleLink:
         if flush:
             self.flush()
 
+    def send_fields(self, cls: Any, *fields: Any, flush: bool = True) -> None:
+        """Queue one message of pymavlink class `cls` from its fields (the constructor's order)
+        through the codec's `send_fields`, which builds no message object; written at once unless
+        `flush=False`."""
+        if self._dead:
+            return
+        self.conn.mav.send_fields(cls, *fields)
+        self.sent += 1
+        if flush:
+            self.flush()
+
     def flush(self) -> None:
         if self._dead or not self._out.data:
             self._out.data.clear()
@@ -398,7 +409,7 @@ class VehicleLink:
         """Lockstep: let a `esm sim-vehicle --lockstep` run up to `time_boot_ms` (SYSTEM_TIME with
         no Unix time, which ArduPilot ignores); `permit_ms` keeps the latest grant."""
         self.permit_ms = max(self.permit_ms, float(time_boot_ms))
-        self.send(lambda m: m.system_time_send(0, round(time_boot_ms)))
+        self.send_fields(mav.MAVLink_system_time_message, 0, round(time_boot_ms))
 
     def set_mode(self, mode: CopterMode, *, wait: bool = False) -> int | None:
         args = (mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mode))
@@ -423,12 +434,9 @@ class VehicleLink:
 
     def position_target(self, x_m: float, y_m: float, z_m: float, yaw_rad: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED (position and yaw) stamped with the vehicle's clock."""
-        from esm.rigs.mavlink.wire import POSITION_YAW_MASK
-
-        t_ms = max(self.vehicle_ms, 0)
-        self.send(lambda m: m.set_position_target_local_ned_send(
-            t_ms, self.sysid, self.compid, mav.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK,
-            x_m, y_m, z_m, 0, 0, 0, 0, 0, 0, yaw_rad, 0), flush=False)
+        self.send_fields(mav.MAVLink_set_position_target_local_ned_message, max(self.vehicle_ms, 0), self.sysid,
+                         self.compid, mav.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK, x_m, y_m, z_m, 0, 0, 0, 0, 0, 0,
+                         yaw_rad, 0, flush=False)
 
     # ------------------------------------------------------------------ parameters
     def param_read(self, name: str, timeout_s: float, retries: int) -> float | None:

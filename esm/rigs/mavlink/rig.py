@@ -47,7 +47,7 @@ import numpy as np
 
 from esm.errors import EsmError, Problem, RigError
 from esm.files import write_atomic
-from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, components, fitness_table
+from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, accumulate, fitness_table
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent, RunContext
 from esm.rigs.mavlink import custody
 from esm.rigs.mavlink.geofence import Fence
@@ -65,6 +65,9 @@ from esm.scheduling import restore as restore_scheduling
 from esm.signals import INDEX
 
 _I = INDEX
+_N, _E, _H, _YAW, _ROLL, _PITCH = _I["n"], _I["e"], _I["h"], _I["yaw"], _I["roll"], _I["pitch"]
+_VN, _VE, _VV, _P, _Q = _I["vn"], _I["ve"], _I["vv"], _I["p"], _I["q"]
+_ROLL_SP, _PITCH_SP, _FITNESS = _I["roll_sp"], _I["pitch_sp"], _I["fitness"]
 ORIGINALS = "vehicle-params-original.json"
 
 
@@ -103,6 +106,7 @@ class MavlinkRig:
         self.table = fitness_table(np.array(DEFAULT_LIMITS))
         self.fence = self._fence()
         self.parts = np.zeros(len(COMPONENT_NAMES))
+        self._total = 0.0  # self.parts.sum()
         self.pacer: Pacer | None = None
         self.pilot: Pilot | None = None
         self._scoring = False
@@ -260,7 +264,8 @@ class MavlinkRig:
         if lim.shape != (N_LIMITS,):
             raise ValueError(f"fitness_limits: expected shape ({N_LIMITS},), got {lim.shape}")
         self.table = fitness_table(lim)
-        components(*([0.0] * 12), self.table)  # compiled or loaded now, not at the first scored tick
+        accumulate(np.zeros(len(COMPONENT_NAMES)), *([0.0] * 12), self.table)  # compiled or loaded now, not
+        # at the first scored tick
         self.tether_m, self.attach_m = float(tether_length_m), float(attach_below_centre_m)
         self.fence = self._fence()
         self._check_heights()
@@ -489,16 +494,15 @@ class MavlinkRig:
         scoring = bool(commands.scoring[0]) and activity is not Activity.RESET
         if scoring and not self._scoring:
             self.parts[:] = 0.0
+            self._total = 0.0
         self._scoring = scoring
         if scoring:
             sp = commands.setpoint[:, 0]
             nsat = self.link.named.get(self.profile.saturation_value or "", 0.0) if self.link else 0.0
-            terms = components(sp[0] - s[_I["n"]], sp[1] - s[_I["e"]], sp[2] - s[_I["h"]], sp[3] - s[_I["yaw"]],
-                               s[_I["roll_sp"]] - s[_I["roll"]], s[_I["pitch_sp"]] - s[_I["pitch"]],
-                               s[_I["vn"]], s[_I["ve"]], s[_I["vv"]], s[_I["p"]], s[_I["q"]], float(nsat),
-                               self.table)
-            self.parts += terms
-        s[_I["fitness"]] = float(self.parts.sum())
+            self._total = accumulate(self.parts, sp[0] - s[_N], sp[1] - s[_E], sp[2] - s[_H], sp[3] - s[_YAW],
+                                     s[_ROLL_SP] - s[_ROLL], s[_PITCH_SP] - s[_PITCH], s[_VN], s[_VE], s[_VV],
+                                     s[_P], s[_Q], float(nsat), self.table)
+        s[_FITNESS] = self._total  # = self.parts.sum() (esm.fitness.appendix_a.accumulate)
 
     def fitness_components(self, vehicle: int) -> dict[str, float]:
         return {n: float(v) for n, v in zip(COMPONENT_NAMES, self.parts, strict=True)}
