@@ -181,3 +181,41 @@ def test_mavsdk_finds_the_autopilot_and_reads_parameters() -> None:
         v.stop()
     assert before == pytest.approx(HAND_TUNED[0], rel=1e-6) and after == pytest.approx(432.0)
     assert getattr(version, "flight_sw_minor", None) == 1
+
+
+def test_a_ground_station_that_reads_nothing_is_dropped_and_the_next_one_is_served(monkeypatch) -> None:
+    """The vehicle writes without blocking (`SimVehicle._send`): a ground station that takes
+    nothing for SEND_TIMEOUT_S loses its connection, the vehicle ticks on and serves the next."""
+    import socket
+    import threading
+
+    from esm.mission.yamlsrc import load_yaml
+    from esm.rigs.mavlink import vehicle as sim_vehicle
+    from esm.rigs.mavlink.autopilot import SimAutopilot
+    from esm.rigs.sim.profile import profile_from_source
+    from esm.rigs.sim.rig import SimRig
+
+    monkeypatch.setattr(sim_vehicle, "SEND_TIMEOUT_S", 0.3)
+    rig = SimRig(profile_from_source(load_yaml(Path(__file__).parent.parent.parent / "rigs/sim-hexacopter.yaml")))
+    served = sim_vehicle.SimVehicle(SimAutopilot(rig, 0), "127.0.0.1", 0, speedup=20.0)
+    thread = threading.Thread(target=served.run, daemon=True)
+    thread.start()
+    mute = socket.socket()
+    try:
+        mute.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        mute.connect((served.host, served.port))
+        ask = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        mute.sendall(ask.param_request_list_encode(1, 1).pack(ask) * 1000)  # ~25k PARAM_VALUE replies, unread
+        deadline = time.time() + 10
+        while served.client is not None and time.time() < deadline:
+            time.sleep(0.05)
+        assert served.client is None, "the vehicle kept a ground station that reads nothing"
+        ticks = served.ap.ticks
+        gcs = _gcs(served.port)  # a heartbeat comes: the vehicle serves the next ground station
+        gcs.close()
+        assert served.ap.ticks > ticks and thread.is_alive()
+    finally:
+        mute.close()
+        served.stop()
+        thread.join(5)
+        served.close()

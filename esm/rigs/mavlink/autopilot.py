@@ -24,7 +24,10 @@ start pose: noise streams, fan phase and start yaw, as the sim rig does per flig
 SIM_TETHER_LEN / SIM_TETHER_OFS (the fitted tether and its attachment below the centre, m).
 
 Life cycle: `SimAutopilot(rig, seed)` -> per tick `tick()`; for every message received
-`handle(msg)`; replies and telemetry accumulate in `outbox` (the server sends them).
+`handle(msg)`; replies and telemetry accumulate in `outbox` (the server sends them): pymavlink
+messages, and for the telemetry streamed every tick (ATTITUDE, LOCAL_POSITION_NED,
+NAV_CONTROLLER_OUTPUT) `(message class, fields in its constructor's order)`, which the codec
+encodes without building a message object (`esm.rigs.mavlink.codec.FastMAVLink.send_fields`).
 """
 
 from __future__ import annotations
@@ -46,6 +49,9 @@ from esm.rigs.sim.rig import SimRig
 from esm.signals import INDEX, N_SIGNALS
 
 _I = INDEX
+_N, _E, _H, _VN, _VE, _VV = _I["n"], _I["e"], _I["h"], _I["vn"], _I["ve"], _I["vv"]
+_ROLL, _PITCH, _YAW, _P, _Q, _R = _I["roll"], _I["pitch"], _I["yaw"], _I["p"], _I["q"], _I["r"]
+_ROLL_SP, _PITCH_SP = _I["roll_sp"], _I["pitch_sp"]
 _DOF_CODE = {"roll": "RLL", "pitch": "PIT", "yaw": "YAW", "h": "H", "n": "N", "e": "E"}
 #: the sim's 18 gains as parameters, in genome order (esm.control.gains): PID_RLL_P ... PID_E_D
 PARAM_NAMES: tuple[str, ...] = tuple(f"PID_{_DOF_CODE[g.split('_')[0]]}_{g.split('_')[1]}" for g in GAIN_NAMES)
@@ -99,6 +105,7 @@ class SimAutopilot:
         self.commands = Commands(activity=np.zeros(1, np.int8), setpoint=np.zeros((4, 1)),
                                  scoring=np.zeros(1, bool), running=np.ones(1, bool))
         self.ticks = 0
+        self._t_ms = 0  # time_boot_ms of `ticks`
         self._phase0 = 0  # the tick the telemetry schedule counts from (a SIM_SEED restart resets it)
         self.mode = CopterMode.STABILIZE
         self.armed = False
@@ -123,7 +130,7 @@ class SimAutopilot:
 
     @property
     def time_boot_ms(self) -> int:
-        return round(self.ticks * self.dt_s * 1000.0)
+        return self._t_ms  # round(self.ticks * self.dt_s * 1000.0), set where `ticks` changes
 
     @property
     def link_up(self) -> bool:
@@ -156,6 +163,7 @@ class SimAutopilot:
         self.extnav.apply(self.now_s)
         self.rig.step(self.commands, self.signals, self.dt_s)
         self.ticks += 1
+        self._t_ms = round(self.ticks * self.dt_s * 1000.0)
         self._supervise()
         k = self.ticks - self._phase0
         for msg_id, every in self._intervals.items():  # ATTITUDE last: it closes the tick (lockstep)
@@ -200,20 +208,19 @@ class SimAutopilot:
     def _stream(self, msg_id: int, periodic: bool = False) -> None:
         """Queue one `msg_id` now (`periodic`: its stream's turn; PIDSAT then goes only when its
         value changed or a second has passed since it last went)."""
-        s, t = self.signals[:, 0], self.time_boot_ms
+        s, t = self.signals[:, 0], self._t_ms
         if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
             self.outbox.append(self.heartbeat())
         elif msg_id == mav.MAVLINK_MSG_ID_ATTITUDE:
-            self.outbox.append(mav.MAVLink_attitude_message(
-                t, s[_I["roll"]], s[_I["pitch"]], s[_I["yaw"]], s[_I["p"]], s[_I["q"]], s[_I["r"]]))
+            self.outbox.append((mav.MAVLink_attitude_message, (t, s[_ROLL], s[_PITCH], s[_YAW], s[_P], s[_Q], s[_R])))
         elif msg_id == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            self.outbox.append(mav.MAVLink_local_position_ned_message(
-                t, s[_I["n"]], s[_I["e"]], -s[_I["h"]], s[_I["vn"]], s[_I["ve"]], -s[_I["vv"]]))
+            self.outbox.append((mav.MAVLink_local_position_ned_message,
+                                (t, s[_N], s[_E], -s[_H], s[_VN], s[_VE], -s[_VV])))
         elif msg_id == mav.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT:
-            self.outbox.append(mav.MAVLink_nav_controller_output_message(
-                math.degrees(s[_I["roll_sp"]]), math.degrees(s[_I["pitch_sp"]]), 0, 0, 0, 0.0, 0.0, 0.0))
+            self.outbox.append((mav.MAVLink_nav_controller_output_message,
+                                (math.degrees(s[_ROLL_SP]), math.degrees(s[_PITCH_SP]), 0, 0, 0, 0.0, 0.0, 0.0)))
         elif msg_id == mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-            nsat = float(self.rig.telemetry(_VEHICLE0)["n_saturated"][0])
+            nsat = float(self.rig.state[L.S_NSAT, 0])  # = rig.telemetry(...)["n_saturated"][0], without the copy
             if not periodic or nsat != self._pidsat or self.ticks - self._pidsat_at >= self._refresh:
                 self._pidsat, self._pidsat_at = nsat, self.ticks
                 self.outbox.append(mav.MAVLink_named_value_float_message(t, b"PIDSAT", nsat))

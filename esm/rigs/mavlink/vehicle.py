@@ -31,6 +31,7 @@ while it lasts; `SimVehicle.cut_link(s)` does the same on demand (tests, demos).
 
 from __future__ import annotations
 
+import contextlib
 import select
 import socket
 import sys
@@ -45,6 +46,9 @@ from esm.rigs.mavlink.wire import parse_listen
 from esm.scheduling import Scheduling
 from esm.scheduling import apply as apply_scheduling
 from esm.scheduling import restore as restore_scheduling
+
+#: a ground station that takes none of what the vehicle sends for this long is dropped
+SEND_TIMEOUT_S = 2.0
 
 
 class _Buffer:
@@ -89,6 +93,7 @@ class SimVehicle:
         self._cut_until_s = -1.0
         self.running = True
         self.lockstep = lockstep
+        self._dt_ms = autopilot.dt_s * 1000.0
         self.permit_ms = -1  # lockstep: the vehicle may run while time_boot_ms < permit_ms
         self._inbox: deque[Any] = deque()  # received, not handled yet (lockstep: after a permit not run yet)
         self.driven = False  # lockstep: the connected ground station grants the ticks (no wall-clock heartbeat)
@@ -102,8 +107,7 @@ class SimVehicle:
         if self.client is not None:
             self.client.close()
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        conn.setblocking(True)
-        conn.settimeout(2.0)
+        conn.setblocking(False)  # read only when select says so; a socket timeout would poll before every call
         self.client = conn
         self.driven = False  # this ground station has not sent a lockstep permit yet
         # lockstep: what the previous ground station granted and the vehicle has not run yet is
@@ -171,16 +175,35 @@ class SimVehicle:
         outbox, self.ap.outbox = self.ap.outbox, []
         if self.client is None or not self._link_ok() or not outbox:
             return
+        mav_out = self.mav_out
         for msg in outbox:
-            self.mav_out.send(msg)
+            if type(msg) is tuple:  # (class, fields): the tick's telemetry (SimAutopilot.outbox)
+                mav_out.send_fields(msg[0], *msg[1])
+            else:
+                mav_out.send(msg)
         data, self._out.data = bytes(self._out.data), bytearray()
         try:
-            self.client.sendall(data)
+            self._send(self.client, data)
         except OSError:
             self._drop_client()
 
+    @staticmethod
+    def _send(sock: socket.socket, data: bytes) -> None:
+        """All of `data` on the non-blocking `sock`; TimeoutError when the ground station has not
+        taken it within SEND_TIMEOUT_S."""
+        view, deadline = memoryview(data), 0.0
+        while True:
+            with contextlib.suppress(BlockingIOError):  # full: wait below until it can take more
+                view = view[sock.send(view):]
+            if not view:
+                return
+            now = time.perf_counter()
+            deadline = deadline or now + SEND_TIMEOUT_S
+            if now >= deadline or not select.select([], [sock], [], deadline - now)[1]:
+                raise TimeoutError(f"the ground station took no data for {SEND_TIMEOUT_S:g} s")
+
     def _may_step(self) -> bool:
-        return self.ap.time_boot_ms + self.ap.dt_s * 1000.0 <= self.permit_ms + 1e-6
+        return self.ap.time_boot_ms + self._dt_ms <= self.permit_ms + 1e-6
 
     def _wait(self, until_wall: float, until_permit: bool = False) -> None:
         """Serve the socket until `until_wall` (perf_counter seconds), or until a permit lets the
