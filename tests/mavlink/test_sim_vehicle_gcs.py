@@ -204,15 +204,21 @@ def test_a_ground_station_that_reads_nothing_is_dropped_and_the_next_one_is_serv
     try:
         mute.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         mute.connect((served.host, served.port))
+        deadline = time.time() + 30
+        while served.client is None and time.time() < deadline:
+            time.sleep(0.01)
+        # small kernel buffers on both ends (no autotuning), so that what follows cannot fit in them
+        served.client.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
         ask = M.MAVLink(None, srcSystem=255, srcComponent=190)
         mute.sendall(ask.param_request_list_encode(1, 1).pack(ask) * 1000)  # ~25k PARAM_VALUE replies, unread
-        deadline = time.time() + 10
         while served.client is not None and time.time() < deadline:
             time.sleep(0.05)
         assert served.client is None, "the vehicle kept a ground station that reads nothing"
         ticks = served.ap.ticks
         gcs = _gcs(served.port)  # a heartbeat comes: the vehicle serves the next ground station
         gcs.close()
+        while served.ap.ticks <= ticks and time.time() < deadline:  # and its clock runs on
+            time.sleep(0.01)
         assert served.ap.ticks > ticks and thread.is_alive()
     finally:
         mute.close()
