@@ -8,7 +8,8 @@ position error against the rendered truth.
 
 engine: N vehicles hover in leg 1 of missions/ose.yaml with every paper criterion active; the
 rig is a constant-signal stand-in whose step costs nothing, so the figure is the engine's own
-work per tick (signals -> guards -> events). Median of repeats, one process, this machine.
+work per tick (signals -> guards -> events), on the numpy path and, for small batches, on the
+compiled per-tick path (`esm.engine.tickvm`). Median of repeats, one process, this machine.
 """
 
 from __future__ import annotations
@@ -60,33 +61,39 @@ class HoverSignals:
             self._done = True
         signals[INDEX["n"] : INDEX["h"] + 1] = commands.setpoint[:3]
         signals[INDEX["yaw"]] = commands.setpoint[3]
+        signals[INDEX["landed"]] = commands.setpoint[2] <= 0.0  # off the floor once it climbs (no_takeoff)
         return []
 
     def close(self) -> None: ...
 
 
 def bench_engine(batches: list[int], ticks: int, repeats: int) -> list[dict]:
+    """Per batch: the numpy path, and for batches up to TICK_VM_MAX_BATCH also the compiled
+    per-tick path (`esm.engine.tickvm`, what a rig without a compiled pipeline gets)."""
+    from esm.engine.batch import TICK_VM_MAX_BATCH
+
     loaded = load_mission(ROOT / "missions/ose.yaml")
     out = []
     for n in batches:
-        rig = HoverSignals()
-        rig.connect(n, np.arange(n))
-        engine = BatchEngine(loaded, rig, n)
-        engine.start()
-        while not any("leg1" in p for _, p in engine.records[0].entered):
-            engine.tick()
-        engine.values[INDEX["landed"]] = 0.0
-        samples = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            for _ in range(ticks):
+        for tick_vm in (False, True) if n <= TICK_VM_MAX_BATCH else (False,):
+            rig = HoverSignals()
+            rig.connect(n, np.arange(n))
+            engine = BatchEngine(loaded, rig, n, tick_vm=tick_vm)
+            engine.start()
+            while not any("leg1" in p for _, p in engine.records[0].entered):
                 engine.tick()
-            samples.append((time.perf_counter() - t0) / ticks * 1e6)
-        assert all("flight/legs/leg" in engine.records[v].entered[-1][1] for v in range(n)), "left the legs"
-        plan = engine._plan()
-        out.append({"batch": n, "us_per_tick": round(statistics.median(samples), 2),
-                    "us_per_vehicle_tick": round(statistics.median(samples) / n, 4),
-                    "transitions_evaluated": len(plan.ids), "repeats": repeats, "ticks": ticks})
+            samples = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                for _ in range(ticks):
+                    engine.tick()
+                samples.append((time.perf_counter() - t0) / ticks * 1e6)
+            assert all("flight/legs/leg" in engine.records[v].entered[-1][1] for v in range(n)), "left the legs"
+            plan = engine._plan()
+            out.append({"batch": n, "path": "compiled" if tick_vm else "numpy",
+                        "us_per_tick": round(statistics.median(samples), 2),
+                        "us_per_vehicle_tick": round(statistics.median(samples) / n, 4),
+                        "transitions_evaluated": len(plan.ids), "repeats": repeats, "ticks": ticks})
     return out
 
 

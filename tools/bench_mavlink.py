@@ -21,6 +21,14 @@ Modes (one result each):
   when the rig fell more than `esm.rigs.mavlink.pacing.CATCH_UP_TICKS` behind; catch_ups how often);
 - speedup K, `lockstep`: the vehicle runs only as far as the rig grants (same records at any speedup).
 wall_s is the evaluation (connect, preflight, parameters, flight, landing, reset, restore);
+`phases_s` splits it by the rig's lifecycle calls (connect: link, version, originals read, the
+seed's restart; preflight; configure: the stage's tether parameters; load: the candidate's
+gains; reset; flight: the engine's ticks, landing and the mission's own reset included; close:
+the parameters restored, the link closed); `per_tick_us` splits each flight tick of the rig's
+thread and of the vehicle's main thread (/proc schedstat; not the speedup-1 row) into `cpu`
+(running), `runq` (runnable, waiting for a CPU: the host's other load) and `blocked` (the rest of
+the tick's wall time: waiting for the other process, or a sleep), with `switches` (times put on a
+CPU: wake-ups);
 msgs_in_per_tick / msgs_out_per_tick are the MAVLink messages the rig read from / sent to the vehicle
 over the whole evaluation, per tick (what each side decodes: pure-Python pymavlink with fastcrc
 decodes ~150k messages/s here).
@@ -37,6 +45,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -152,6 +161,65 @@ def host_baseline(ticks: int, dt_s: float, sched: str | None = None) -> dict[str
             "steal_ms": round(steal_ms() - steal0), "scheduling": st["scheduling"]}
 
 
+def _schedstat(path: str) -> tuple[float, float, int]:
+    """One thread's (CPU s, run-queue wait s, times scheduled) from /proc (nan where unreadable)."""
+    try:
+        with open(path, encoding="ascii") as f:
+            run_ns, wait_ns, slices = f.read().split()[:3]
+        return int(run_ns) / 1e9, int(wait_ns) / 1e9, int(slices)
+    except (OSError, ValueError):
+        return float("nan"), float("nan"), 0
+
+
+_PHASES = ("connect", "preflight", "configure_stage", "load", "reset", "close")
+
+
+def _time_phases(rig: Any, vehicle_pid: int) -> dict[str, Any]:
+    """Wrap the rig's lifecycle calls (instance attributes) to time them; the flight is what lies
+    between the end of `reset` and the start of `close`, where both threads' schedstat is read."""
+    out: dict[str, Any] = {"phases": {}, "marks": {}}
+    threads = (f"/proc/self/task/{threading.get_native_id()}/schedstat", f"/proc/{vehicle_pid}/schedstat")
+
+    def mark(name: str) -> None:
+        out["marks"][name] = (time.perf_counter(), *(_schedstat(t) for t in threads))
+
+    def wrap(name: str, call: Any) -> Any:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            if name == "close":
+                mark("flight_end")
+            t = time.perf_counter()
+            try:
+                return call(*args, **kwargs)
+            finally:
+                out["phases"][name] = out["phases"].get(name, 0.0) + time.perf_counter() - t
+                if name == "reset":
+                    mark("flight_start")
+        return timed
+
+    for name in _PHASES:
+        setattr(rig, name, wrap(name, getattr(rig, name)))
+    return out
+
+
+def _breakdown(timing: dict[str, Any], wall_s: float, ticks: int) -> dict[str, Any]:
+    """phases_s and per_tick_us of the module docstring."""
+    phases = {("configure" if k == "configure_stage" else k): round(v, 3) for k, v in timing["phases"].items()}
+    marks = timing["marks"]
+    out: dict[str, Any] = {"phases_s": phases}
+    if "flight_start" in marks and "flight_end" in marks and ticks:
+        (t0, *a), (t1, *b) = marks["flight_start"], marks["flight_end"]
+        phases["flight"] = round(t1 - t0, 3)
+        phases["other"] = round(wall_s - sum(phases.values()), 3)
+        per = {}
+        for side, x, y in (("rig", a[0], b[0]), ("vehicle", a[1], b[1])):
+            cpu, runq = (y[0] - x[0]) / ticks * 1e6, (y[1] - x[1]) / ticks * 1e6
+            per[side] = {"cpu": round(cpu, 1), "runq": round(runq, 1),
+                         "blocked": round((t1 - t0) / ticks * 1e6 - cpu - runq, 1),
+                         "switches": round((y[2] - x[2]) / ticks, 2)}
+        out["per_tick_us"] = per
+    return out
+
+
 def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: float,
         sched: str | None = None) -> dict[str, Any]:
     from esm.control.gains import HAND_TUNED
@@ -166,6 +234,7 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
         with tempfile.TemporaryDirectory() as tmp:
             rig = MavlinkRig.from_profile(load_yaml(_profile(Path(tmp), port, clock, lockstep, sched)))
             rig.set_run_context(RunContext(Path(tmp) / "run"))
+            timing = _time_phases(rig, proc.pid)
             loaded = load_mission(ROOT / "missions" / "ose.yaml")
             t0, steal0 = time.perf_counter(), steal_ms()
             rec = run_batch(loaded, rig, 1, gains=np.array(HAND_TUNED)[None], seeds=[seed])[0]
@@ -184,7 +253,9 @@ def one(speedup: float, clock: str, lockstep: bool, seed: int, sim_fitness: floa
            "deadline_misses": int(stats["deadline_misses"]) if realtime else None,
            "outcome": rec.attempts[-1].describe() if rec.attempts else None,
            "fitness": round(res.fitness, 1) if res is not None else None, "sim_rig_fitness": round(sim_fitness, 1)}
+    out.update(_breakdown(timing, wall, int(stats["ticks"])))
     if realtime:
+        out.pop("per_tick_us", None)  # a real-time tick waits for its deadline: nothing to split
         out.update(overruns=int(stats["overruns"]), overrun_ticks=stats["overrun_ticks"],
                    max_tick_cpu_ms=round(stats["max_tick_cpu_ms"], 2), late_wakeups=int(stats["late_wakeups"]),
                    preempted=int(stats["preempted"]),
