@@ -1,10 +1,13 @@
 """`ExperimentObserver`: what watches an experiment (live telemetry, progress) sees of it.
 
 `ExperimentRun(..., telemetry=observer)` calls, in this order per stage batch and generation:
-  flight_observers(executor, trial_ids, generation)   before a stage batch flies: engine
-                          observers for it (`trial_ids` (M,): the store ids its rows will get;
-                          `generation`: generations over all stages so far); [] for none
-  flights_done(records)   after a batch that had observers
+  flight_observers(executor, trial_ids, generation, first=0)   before a stage batch (or a part
+                          of it: a rig that flies fewer at once, a real vehicle one by one,
+                          flies and commits the batch in parts) flies: engine observers for it
+                          (`trial_ids` (M,): the store ids its rows will get; `generation`:
+                          generations over all stages so far; `first`: the part's first row in
+                          the batch); [] for none
+  flights_done(records)   after a batch (part) that had observers
   generation(entry, generation, flights, mission_path)   after each generation: its progress
                           entry (the summary's `history` item), the generation over all stages,
                           the generation's stored flights (`FlightRow`, first flights and
@@ -28,7 +31,8 @@ from esm.experiment.storeread import FlightRow
 
 
 class ExperimentObserver(Protocol):
-    def flight_observers(self, executor: Executor, trial_ids: np.ndarray, generation: int) -> Sequence[Observer]: ...
+    def flight_observers(self, executor: Executor, trial_ids: np.ndarray, generation: int,
+                         first: int = 0) -> Sequence[Observer]: ...
 
     def flights_done(self, records: list[VehicleRecord]) -> None: ...
 

@@ -130,6 +130,9 @@ class ExperimentRun:
         self.gain_space = rig_spec.gain_space
         refuse_pool_for_exclusive(self.loaded.mission.rig, self.mission_path, getattr(executor, "name", "local"),
                                   rig_spec.capabilities)  # one vehicle: never flown from a pool
+        #: flights flown and committed together: at most what the rig flies at once (a real vehicle:
+        #: 1, so every flight is stored before the next one flies)
+        self.part = max(1, int(rig_spec.capabilities.max_batch))
         self.store = RunStore(folder)
         self.folder = self.store.folder
         # real-vehicle rigs keep what they change (original parameters, their log) in the run folder
@@ -172,39 +175,47 @@ class ExperimentRun:
     def _fly(self, keys: list[Key], gains: np.ndarray, meta: dict[str, np.ndarray], stage_name: str,
              acceptance: bool = False) -> list[Flight]:
         """Flights for `keys` (row j flies `gains[j]`): read back from the store, or flown and
-        committed there first."""
+        committed there first. The missing ones fly in parts of the rig's `max_batch` (a real
+        vehicle: one flight), each part committed as soon as it has flown, before the next part
+        flies: a crash, a kill or a RigError at flight 19 of a generation loses at most the
+        flight in the air, and `--resume` flies only what is not stored."""
         stored = self.store.lookup(keys)
         missing = [j for j, k in enumerate(keys) if k not in stored]
-        if missing:
-            loaded = self.acceptance if acceptance else self.loaded
-            path = self.acceptance_path if acceptance else self.mission_path
-            stage = loaded.mission.experiment.stages[0].name if acceptance else stage_name
-            seeds = np.array([derive_seed(self.seed, *keys[j]) for j in missing], dtype=np.int64)
-            ids = self.store.next_id() + np.arange(len(missing))  # the trial ids `add_flights` assigns
-            telemetry = None if acceptance else self.telemetry
-            observers = telemetry.flight_observers(self.executor, ids, self._cum_gen) if telemetry else []
-            t0 = time.perf_counter()
-            if telemetry is not None and observers:
-                records = self.executor.evaluate(  # type: ignore[call-arg]
-                    path, stage, gains[missing], seeds, observers=observers, context=self.context)
-                telemetry.flights_done(records)
-            else:
-                # acceptance flights fly on the experiment's rig, whatever the acceptance file names
-                records = self.executor.evaluate(path, stage, gains[missing], seeds,
-                                                 rig_of=self.mission_path if acceptance else None,
-                                                 context=self.context)
-            wall = (time.perf_counter() - t0) / len(missing)
-            rows, tries = [], []
-            for j, trial, seed, rec in zip(missing, ids.tolist(), seeds.tolist(), records, strict=True):
-                row, fl = flight_row(trial, self.folder.name, keys[j], stage, gains[j], rec, seed=seed,
-                                     rig_sha256=self.rig_sha, mission_sha256=loaded.sha256, wall_s=wall,
-                                     cr=_num(meta.get("CR"), j), f=_num(meta.get("F"), j))
-                rows.append(row)
-                tries.append(attempt_rows(trial, rec))
-                stored[keys[j]] = fl
-            self.store.add_flights(rows, tries)
-            self.flown += len(missing)
+        for a in range(0, len(missing), self.part):
+            self._fly_part(keys, missing[a:a + self.part], a, gains, meta, stage_name, acceptance, stored)
         return [stored[k] for k in keys]
+
+    def _fly_part(self, keys: list[Key], part: list[int], first: int, gains: np.ndarray,
+                  meta: dict[str, np.ndarray], stage_name: str, acceptance: bool, stored: dict[Key, Flight]) -> None:
+        """Fly rows `part` of `keys` (the missing rows `first`.. of the batch) and commit them."""
+        loaded = self.acceptance if acceptance else self.loaded
+        path = self.acceptance_path if acceptance else self.mission_path
+        stage = loaded.mission.experiment.stages[0].name if acceptance else stage_name
+        seeds = np.array([derive_seed(self.seed, *keys[j]) for j in part], dtype=np.int64)
+        ids = self.store.next_id() + np.arange(len(part))  # the trial ids `add_flights` assigns
+        telemetry = None if acceptance else self.telemetry
+        observers = telemetry.flight_observers(self.executor, ids, self._cum_gen, first=first) if telemetry else []
+        t0 = time.perf_counter()
+        if telemetry is not None and observers:
+            records = self.executor.evaluate(  # type: ignore[call-arg]
+                path, stage, gains[part], seeds, observers=observers, context=self.context)
+            telemetry.flights_done(records)
+        else:
+            # acceptance flights fly on the experiment's rig, whatever the acceptance file names
+            records = self.executor.evaluate(path, stage, gains[part], seeds,
+                                             rig_of=self.mission_path if acceptance else None,
+                                             context=self.context)
+        wall = (time.perf_counter() - t0) / len(part)
+        rows, tries = [], []
+        for j, trial, seed, rec in zip(part, ids.tolist(), seeds.tolist(), records, strict=True):
+            row, fl = flight_row(trial, self.folder.name, keys[j], stage, gains[j], rec, seed=seed,
+                                 rig_sha256=self.rig_sha, mission_sha256=loaded.sha256, wall_s=wall,
+                                 cr=_num(meta.get("CR"), j), f=_num(meta.get("F"), j))
+            rows.append(row)
+            tries.append(attempt_rows(trial, rec))
+            stored[keys[j]] = fl
+        self.store.add_flights(rows, tries)
+        self.flown += len(part)
 
     def _evaluate(self, si: int, gen: int, gains: np.ndarray, meta: dict[str, np.ndarray]) -> GenerationResult:
         """Fly a generation (first flights, then re-evaluations of the completers)."""

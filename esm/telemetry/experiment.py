@@ -70,11 +70,14 @@ class ExperimentTelemetry:
         self._laid_out, self._laid_out_at = 0, -np.inf  # batches in the last layout sent, and when
 
     # -- ExperimentRun hooks ---------------------------------------------------------------------
-    def flight_observers(self, executor: Any, trial_ids: np.ndarray, generation: int) -> list[Any]:
-        """Observers for a stage batch about to fly (`trial_ids` (M,): the store ids its rows get)."""
+    def flight_observers(self, executor: Any, trial_ids: np.ndarray, generation: int, first: int = 0) -> list[Any]:
+        """Observers for a stage batch, or a part of one, about to fly (`trial_ids` (M,): the store
+        ids its rows get; `first`: the part's first row in the whole batch, so that `sample:K`
+        logs the batch's first K flights when a real vehicle flies them one by one)."""
         if self.policy.mode is LogMode.BEST or not executor.accepts_observers:
             return []
-        vehicles = self.policy.vehicles(len(trial_ids))
+        every = self.policy.vehicles(first + len(trial_ids))
+        vehicles = every[every >= first] - first
         if not len(vehicles):
             return []
         trials = [int(t) for t in np.asarray(trial_ids)[vehicles]]
