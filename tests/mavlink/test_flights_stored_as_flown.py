@@ -14,8 +14,13 @@ import sys
 import time
 from pathlib import Path
 
-from tests.mavlink.conftest import FAULT_SPEEDUP, ROOT, Vehicle, write_profile
+from tests.mavlink.conftest import ROOT, Vehicle, write_profile
 from tests.mavlink.test_experiment_over_mavlink import TINY, _rows
+
+#: the killed run's vehicle is capped at 2 x real time: a lockstep flight is never faster than that
+#: (a loaded host only slows it), so the flight that is killed is in the air for seconds of wall
+#: time -- take-off to the end of its landing and reset -- and the kill lands while it flies
+KILL_SPEEDUP = 2.0
 
 
 def _cmd(mission: Path, folder: Path) -> list[str]:
@@ -64,9 +69,7 @@ def test_a_kill_in_the_air_loses_only_the_flight_in_the_air(tmp_path: Path) -> N
         assert _stored(ref, "eval") == 4 and len(_flights(ref)) == accepts + 4
         kill_in = accepts + 3  # the 3rd flight of generation 0
         vehicle.stop()
-        # capped at 4 x real time, that flight is in the air for over a second of wall time: the
-        # kill lands while it flies, whatever the host's load
-        vehicle = Vehicle(port=vehicle.port, speedup=FAULT_SPEEDUP)
+        vehicle = Vehicle(port=vehicle.port, speedup=KILL_SPEEDUP)
         with open(tmp_path / "killed.err", "w") as err:
             run = subprocess.Popen(_cmd(mission, killed), cwd=tmp_path, env=_env(), stdout=subprocess.DEVNULL,
                                    stderr=err)
