@@ -45,13 +45,17 @@ def run_experiments(args: argparse.Namespace, open_telemetry: Callable[..., Any]
     if args.resume and args.repeats != 1:
         raise EsmError("--resume continues one run folder; it cannot be combined with --repeats")
     seed = 0 if args.seed is None else args.seed
+    rig_file: Path | None = None
     if args.resume:
         if not (args.resume / "run.db").is_file():
             raise EsmError(f"--resume: {args.resume} is not a run folder (no run.db)")
         meta = _stored_meta(args.resume)
         if meta.get("seed") is None:  # the store lost its meta (a lost run.db-wal): the checkpoint names the seed
             meta = {**meta, **_checkpoint_run(args.resume)}
-        stored_rig = meta.get("rig_profile")
+        stored_rig, stored_file = meta.get("rig_profile"), meta.get("rig_path")
+        if getattr(args, "rig", None) is None and args.executor == "local" and isinstance(stored_file, str) \
+                and Path(stored_file).is_file():
+            rig_file = Path(stored_file)  # the profile file it flew, whatever the name resolves to from here
         if getattr(args, "rig", None) is None and stored_rig is not None and \
                 stored_rig != loaded.mission.rig:
             args.rig = stored_rig  # the run was started with --rig: resume on the same rig
@@ -87,7 +91,7 @@ def run_experiments(args: argparse.Namespace, open_telemetry: Callable[..., Any]
         from esm.rigs.profiles import refuse_pool_for_exclusive
 
         refuse_pool_for_exclusive(loaded.mission.rig, args.file.resolve(), args.executor)
-    executor = NoticeExecutor(make_executor(args.executor, rig=rig), quiet=args.quiet)
+    executor = NoticeExecutor(make_executor(args.executor, rig=str(rig_file) if rig_file else rig), quiet=args.quiet)
     telemetry = None
     summaries = []
     try:
@@ -97,7 +101,7 @@ def run_experiments(args: argparse.Namespace, open_telemetry: Callable[..., Any]
             telemetry = open_telemetry(args, loaded, executor)
         for k, folder in enumerate(folders):
             run = ExperimentRun(args.file, folder, seed=seed + k, executor=executor, acceptance=args.acceptance,
-                                telemetry=telemetry.experiment if telemetry else None, rig=rig)
+                                telemetry=telemetry.experiment if telemetry else None, rig=rig, rig_file=rig_file)
             label = run.loaded.mission.name + (f" r{k:02d}" if len(folders) > 1 else "")
             bar = None if args.quiet else RunProgress(label, run.exp.budget.generations, notice_s=0)
             run.progress = bar

@@ -94,10 +94,14 @@ class ExperimentRun:
     def __init__(self, mission_path: Path, folder: Path, *, seed: int = 0, executor: Executor | None = None,
                  acceptance: Path | None = None, progress: Callable[[dict[str, Any]], None] | None = None,
                  overrides: dict[str, Any] | None = None, telemetry: ExperimentObserver | None = None,
-                 rig: str | None = None):
+                 rig: str | None = None, rig_file: Path | None = None):
         """`overrides`: `Experiment` fields replaced for this run (tests: small budgets).
         `telemetry`: an `ExperimentObserver` (`esm.experiment.observer`; the Rerun one is
-        `esm.telemetry.experiment.ExperimentTelemetry`), None: no telemetry."""
+        `esm.telemetry.experiment.ExperimentTelemetry`), None: no telemetry. `rig`: the rig
+        profile's name (or path) as given, replacing the mission's (`esm run --rig`); `rig_file`:
+        the profile file itself, which the run then flies whatever the name resolves to from here
+        (a resumed run: the absolute path stored when it started; the executor must fly the same
+        file: `LocalExecutor(str(rig_file))`)."""
         self.mission_path = Path(mission_path).resolve()
         self.loaded: LoadedMission = load_mission(self.mission_path)
         if overrides:
@@ -109,7 +113,7 @@ class ExperimentRun:
         self.seed = int(seed)
         if executor is None:
             executor = LocalExecutor(rig)
-        elif rig is not None and getattr(executor, "rig", None) != rig:
+        elif rig is not None and getattr(executor, "rig", None) not in (rig, str(rig_file)):
             # the store records the run's rig: flying another one would be a wrong result
             raise EsmError(f"rig '{rig}': the executor given flies rig {getattr(executor, 'rig', None)!r}; "
                            f"pass LocalExecutor('{rig}') (a rig override flies from this process)")
@@ -123,10 +127,12 @@ class ExperimentRun:
         if rig is not None:  # `esm run --rig NAME`: the mission's rig is replaced for this run
             self.loaded.mission = self.loaded.mission.model_copy(update={"rig": rig})
         # every input is validated before the run folder is created
-        self.rig_profile = check_rig(self.loaded.mission.rig, self.mission_path,
-                                     None if rig is not None else self.loaded.source.where(("rig",)))
+        locate = str(rig_file) if rig_file is not None else self.loaded.mission.rig
+        self.rig_profile = check_rig(locate, self.mission_path,
+                                     None if rig is not None or rig_file is not None
+                                     else self.loaded.source.where(("rig",)))
         #: the genome the optimiser tunes (names, units, initialisation box): the rig's
-        rig_spec = open_rig(self.loaded.mission.rig, self.mission_path)
+        rig_spec = open_rig(locate, self.mission_path)
         self.gain_space = rig_spec.gain_space
         refuse_pool_for_exclusive(self.loaded.mission.rig, self.mission_path, getattr(executor, "name", "local"),
                                   rig_spec.capabilities)  # one vehicle: never flown from a pool
@@ -154,10 +160,12 @@ class ExperimentRun:
         meta = {"mission": self.loaded.mission.name, "mission_path": str(self.mission_path),
                 "mission_sha256": self.loaded.sha256, "acceptance_sha256": self.acceptance.sha256,
                 "rig_profile": self.loaded.mission.rig, "rig_sha256": self.rig_sha, "seed": self.seed,
-                "experiment": self.exp.model_dump(mode="json", by_alias=True)}
+                "experiment": self.exp.model_dump(mode="json", by_alias=True),
+                # where the profile was found (absolute): a resume flies that file from any folder
+                "rig_path": str(self.rig_profile.resolve())}
         old = {k: self.store.get_meta(k) for k in meta}
         if old["mission_sha256"] is not None:
-            changed = [k for k, v in meta.items() if k != "mission_path" and old[k] != v]
+            changed = [k for k, v in meta.items() if k not in ("mission_path", "rig_path") and old[k] != v]
             if changed:
                 self.store.close()
                 raise EsmError(f"{self.folder}: cannot resume, changed since the run started: {', '.join(changed)}")

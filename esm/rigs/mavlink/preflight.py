@@ -108,7 +108,9 @@ def run_checks(rig: Any) -> list[Check]:
     return rows
 
 
-def _open(profile_path: Path) -> Any:
+def _open(profile_path: Path, files_from: Path | None = None) -> Any:
+    """The MAVLink rig of the profile file; `files_from`: the profile file whose folder its relative
+    files resolve against (default: its own)."""
     from esm.mission.yamlsrc import load_yaml
     from esm.plugins import RIGS, load_plugin
 
@@ -116,7 +118,7 @@ def _open(profile_path: Path) -> Any:
     plugin = source.data.get("plugin") if isinstance(source.data, dict) else None
     if plugin != "mavlink":
         raise EsmError(f"{profile_path}: `esm rig` works on MAVLink profiles (plugin: mavlink), got plugin {plugin!r}")
-    return load_plugin(RIGS, "mavlink").from_profile(source)
+    return load_plugin(RIGS, "mavlink").from_profile(source, files_from)
 
 
 def check_command(profile_path: Path, out: Path | None) -> int:
@@ -142,15 +144,21 @@ def check_command(profile_path: Path, out: Path | None) -> int:
 
 
 def restore_command(folder: Path, profile_path: Path | None) -> int:
-    from esm.rigs.mavlink.rig import ORIGINALS
+    """`esm rig restore RUN_DIR [--profile P]`: the profile is P, else the run folder's copy
+    `rig.yaml` (the text the run flew), whose relative files resolve against the folder of the
+    profile the run was started from (recorded with the originals: a run folder restores from any
+    working directory, and after it was moved)."""
+    from esm.rigs.mavlink.originals import ORIGINALS, read_originals
 
     if not (folder / ORIGINALS).is_file():
         raise EsmError(f"{folder}: no {ORIGINALS} (the MAVLink rig saves the originals there before it changes "
                        "anything)")
+    saved = read_originals(folder / ORIGINALS)  # a damaged file: one line, before anything is opened
     path = profile_path or folder / "rig.yaml"
     if not path.is_file():
         raise EsmError(f"{folder}: no rig.yaml; give the profile with --profile PROFILE")
-    rig = _open(path)
+    original = saved.get("profile_path")
+    rig = _open(path, Path(original) if profile_path is None and isinstance(original, str) else None)
     rig.set_run_context(RunContext(folder))
     try:
         rig.connect(1, [0], flies=False)  # nothing written yet, and nothing commanded on close

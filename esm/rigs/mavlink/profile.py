@@ -197,7 +197,12 @@ class MavlinkProfile(_M):
     @classmethod
     def _connection(cls, value: str) -> str:
         """The pymavlink forms the rig opens: a network endpoint, or a serial device (pyserial)."""
-        if _NETWORK.fullmatch(value) or _SERIAL.fullmatch(value):
+        if _NETWORK.fullmatch(value):
+            port = int(value.rpartition(":")[2])
+            if not 0 <= port <= 65535:
+                raise ValueError(f"port {port} of {value!r}: expected a TCP/UDP port 0..65535")
+            return value
+        if _SERIAL.fullmatch(value):
             return value
         raise ValueError(f"expected tcp:HOST:PORT, tcpin:, udp:, udpin:, udpout: or udpbcast:HOST:PORT, or a serial "
                          f"device with its baud rate (/dev/ttyACM0,115200; COM3,57600), got {value!r}")

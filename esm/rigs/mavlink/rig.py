@@ -35,7 +35,6 @@ connection is refused until `esm rig restore` of that folder.
 from __future__ import annotations
 
 import gc
-import json
 import math
 import signal
 import threading
@@ -46,13 +45,13 @@ from typing import Any
 import numpy as np
 
 from esm.errors import EsmError, Problem, RigError
-from esm.files import write_atomic
 from esm.fitness.appendix_a import COMPONENT_NAMES, DEFAULT_LIMITS, N_LIMITS, accumulate, fitness_table
 from esm.rigs.base import Activity, Commands, RigCapabilities, RigEvent, RunContext
 from esm.rigs.mavlink import custody
 from esm.rigs.mavlink.geofence import Fence
 from esm.rigs.mavlink.held_signals import deliver, holding_signals
 from esm.rigs.mavlink.link import VehicleLink
+from esm.rigs.mavlink.originals import ORIGINALS, read_originals, write_originals
 from esm.rigs.mavlink.pacing import Pacer
 from esm.rigs.mavlink.pilot import Pilot
 from esm.rigs.mavlink.profile import MavlinkProfile, profile_from_source
@@ -68,7 +67,6 @@ _I = INDEX
 _N, _E, _H, _YAW, _ROLL, _PITCH = _I["n"], _I["e"], _I["h"], _I["yaw"], _I["roll"], _I["pitch"]
 _VN, _VE, _VV, _P, _Q = _I["vn"], _I["ve"], _I["vv"], _I["p"], _I["q"]
 _ROLL_SP, _PITCH_SP, _FITNESS = _I["roll_sp"], _I["pitch_sp"], _I["fitness"]
-ORIGINALS = "vehicle-params-original.json"
 
 
 def default_run_dir(profile_name: str) -> Path:
@@ -83,6 +81,7 @@ class MavlinkRig:
         self.profile = profile
         self.name = profile.name
         self._at: Any = where or (lambda path: None)  # a profile key's file:line:column (located errors)
+        self.profile_path = profile_path  # recorded with the originals (esm.rigs.mavlink.originals)
         base = profile_path.parent if profile_path is not None else Path.cwd()
         key_file = profile.signing_key_file
         self._key_path = (base / key_file) if key_file and not Path(key_file).is_absolute() else (
@@ -138,8 +137,11 @@ class MavlinkRig:
         self.tick_s = 0.004  # the engine's control period (each step says; 250 Hz until the first)
 
     @classmethod
-    def from_profile(cls, source: Any) -> MavlinkRig:
-        return cls(profile_from_source(source), Path(source.path), source.where)
+    def from_profile(cls, source: Any, files_from: Path | None = None) -> MavlinkRig:
+        """The rig of a loaded profile; its relative files (`signing_key_file`, the vision
+        calibration and source) resolve against the profile's folder, or the profile file
+        `files_from` names (`esm rig restore` of a run folder's `rig.yaml` copy: the original's)."""
+        return cls(profile_from_source(source), Path(files_from or source.path), source.where)
 
     @property
     def gain_space(self) -> Any:
@@ -555,7 +557,7 @@ class MavlinkRig:
         process with the same run folder keeps the first copy (the vehicle may hold candidate gains)."""
         path = self._originals_path()
         if path.is_file():
-            self.originals = json.loads(path.read_text())["params"]
+            self.originals = read_originals(path)["params"]  # a damaged file: one line, exit 2
             return  # on_vehicle stays unknown: every candidate value is written and confirmed
         assert self.link is not None
         names = [t[0] for t in self.tunables] + [n for n in self._tether_param_names()]
@@ -573,9 +575,8 @@ class MavlinkRig:
                            hint="check the profile's per-version names against the firmware")
         self.originals = values
         self.on_vehicle = {k: float(np.float32(v)) for k, v in values.items()}
-        write_atomic(path, json.dumps({"profile": self.name, "connection": self.profile.connection,
-                                       "system_id": self.profile.system_id, "firmware": str(self.version),
-                                       "params": values}, indent=1) + "\n")
+        write_originals(path, profile=self.name, profile_path=self.profile_path, connection=self.profile.connection,
+                        system_id=self.profile.system_id, firmware=str(self.version), params=values)
         self.log(f"saved {len(values)} original parameters to {path}")
 
     def _tether_param_names(self) -> list[str]:
