@@ -9,8 +9,11 @@ experiment telemetry's best-flight policy; the sinks that log the flights are th
   hashes stored with them; `Replayed.same` tells whether each reproduced its stored fitness.
 - `refly(mission_path, rows, observers)`: re-fly stored rows of the running experiment's mission.
 
-Real rigs would replay recorded telemetry instead; a run on a rig without a compiled pipeline
-(not simulated) is refused with an EsmError.
+A run flown with `esm run --rig NAME` is re-flown on that rig: the stored `rig_profile` replaces
+the mission's rig (the stored mission hash is of the mission as flown, override included), and the
+profile is the file the run recorded (`rig_path`) when it is still there. A run on a rig without a
+compiled pipeline (a vehicle over MAVLink: a real flight does not repeat from gains and seed) is
+refused with an EsmError that points at what was stored of its flights.
 """
 
 from __future__ import annotations
@@ -120,18 +123,26 @@ def mission_for(folder: Path, meta: dict[str, Any], row: FlightRow) -> tuple[Loa
                        "profile the run flew")
     path = find_acceptance(mission_path) if row.kind == "accept" else mission_path
     loaded = load_mission(path)
+    # the experiment's rig (every flight flew on it, acceptance flights too): `esm run --rig NAME`
+    # stored NAME, and the mission hash of its stage flights is of the mission with that rig
+    rig_name = str(meta.get("rig_profile") or load_mission(mission_path).mission.rig)
+    if row.kind != "accept" and rig_name != loaded.mission.rig:
+        loaded.mission = loaded.mission.model_copy(update={"rig": rig_name})
     if loaded.sha256 != row.mission_sha256:
         raise EsmError(f"esm replay: {path} changed since trial {row.id} was flown (sha256 {loaded.sha256[:12]} "
                        f"!= stored {row.mission_sha256[:12]}); the flight would not be the same")
-    profile = find_profile(loaded.mission.rig, path)
+    stored_path = meta.get("rig_path")
+    profile = Path(stored_path) if isinstance(stored_path, str) and Path(stored_path).is_file() else \
+        find_profile(rig_name, mission_path)
     if sha256_file(profile) != row.rig_sha256:
         raise EsmError(f"esm replay: rig profile {profile} changed since trial {row.id} was flown; "
                        "the flight would not be the same")
-    rig = open_rig(loaded.mission.rig, path)
+    rig = open_rig(str(profile), mission_path)
     if not isinstance(rig, CompiledRig):
-        raise EsmError(f"esm replay: rig '{loaded.mission.rig}' is not simulated; a real rig's flights cannot be "
-                       "re-flown, only their recorded telemetry replayed, and esm has no real rig (nor "
-                       f"recordings of one) yet ({folder})")
+        raise EsmError(f"esm replay: rig '{rig_name}' ({profile}) is not simulated: its flights are not re-flown "
+                       "(a real flight does not repeat from its gains and seed); what was stored of them is in "
+                       f"{folder / 'run.db'} (esm show {folder}; esm export {folder} --flights) and the rig's "
+                       f"messages in {folder / 'rig.log'}")
     return loaded, rig
 
 

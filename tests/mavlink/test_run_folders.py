@@ -92,6 +92,10 @@ def test_a_run_started_with_relative_paths_restores_and_resumes_from_elsewhere(t
     assert not list(elsewhere.iterdir())  # nothing written where the commands ran
     summary = json.loads((run / "summary.json").read_text())
     assert summary["evaluations"] == 4 and summary["status"] in ("budget", "converged")
+    # before: "tiny.yaml changed since trial N was flown" (the stored hash includes the --rig override)
+    proc = _esm(["replay", str(run), "--best"], elsewhere)
+    line = _one_line(proc.stderr)
+    assert proc.returncode == 2 and "is not simulated" in line and "changed" not in line and "rig.log" in line
 
 
 def test_sim_vehicle_seed_and_connection_port_out_of_range_are_one_line(tmp_path: Path,
