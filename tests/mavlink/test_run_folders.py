@@ -1,10 +1,11 @@
-"""Run folders of MAVLink runs restore and resume from anywhere, and their bad input is one line:
+"""Run folders of MAVLink runs restore and resume from anywhere, and bad input is one line:
 - `esm rig restore RUN_DIR` and `esm run ... --resume RUN_DIR` from another working directory, for
   a run started with `--rig prof/signed.yaml` whose `signing_key_file: keys/sim.key` is relative
   (the profile's folder; recorded as absolute paths when the run starts);
 - a damaged `vehicle-params-original.json`: one located line, exit 2, for restore and resume;
 - `esm sim-vehicle --seed` beyond 2**63-1 and a profile's `connection` port beyond 65535: one line,
-  exit 2 (were tracebacks)."""
+  exit 2 (were tracebacks); `esm sim-vehicle` on a port in use: one line naming the port, exit 2;
+- `esm rig check` of a profile naming a parameter the vehicle lacks still prints its table."""
 
 from __future__ import annotations
 
@@ -108,3 +109,23 @@ def test_sim_vehicle_seed_and_connection_port_out_of_range_are_one_line(tmp_path
     assert main(["rig", "check", str(bad)]) == 2
     line = _one_line(capsys.readouterr().err)
     assert line.startswith(str(bad)) and "connection" in line and "port 99999" in line and "0..65535" in line
+
+
+def test_port_in_use_and_a_missing_tunable(vehicle: Vehicle, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    # before: exit 1, "Address already in use; hint: check the path, its permissions and free disk space"
+    assert main(["sim-vehicle", "--listen", f"tcp:127.0.0.1:{vehicle.port}"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"tcp:127.0.0.1:{vehicle.port}" in line and "in use" in line and "another program listens" in line
+    assert "disk" not in line
+    # before: only the one-line RigError, no table
+    profile = write_profile(tmp_path, vehicle.port)
+    profile.write_text(profile.read_text().replace("PID_RLL_P", "PID_NOPE_P"))
+    assert main(["rig", "check", str(profile), "--out", str(tmp_path / "check")]) == 3
+    out = capsys.readouterr().out
+    rows = {line.split("  ")[0]: line for line in out.splitlines()[1:]}
+    tunables = rows["tunables readable"]
+    assert "FAIL" in tunables and "not read: the vehicle has no parameter PID_NOPE_P" in tunables
+    for ok in ("heartbeat", "autopilot version", "message intervals", "estimator ready", "battery", "mode allowed",
+               "disarmed on the floor"):
+        assert rows[ok].split()[len(ok.split())] == "ok", rows[ok]

@@ -36,7 +36,14 @@ from esm.signals import INDEX
 
 _I = INDEX
 RESEND_S = 0.25
-_RESET_ARRIVE_M = 0.01  # the reset lands once this close to the start and this slow
+#: the reset flight lands once the vehicle is within _RESET_ARRIVE_M of the start pose [m] and
+#: slower than _RESET_STILL_MS horizontally [m/s]. Assumed (not measured): a fifth of
+#: mavlink-sim's start_tolerance (5 cm, as the mission's reset guard), leaving the descent's
+#: drift the rest, so that the next attempt may arm; 3 cm/s: holding there, not passing through
+#: (at 3 cm/s it covers the 1 cm in a third of a second). A vehicle that cannot hold 1 cm (gusts,
+#: a noisy position source) waits for a calmer moment, up to the reset timeout.
+#: Not verified on a real vehicle: with a real tracker in the fan this may need loosening.
+_RESET_ARRIVE_M = 0.01
 _RESET_STILL_MS = 0.03
 
 

@@ -27,6 +27,12 @@ _MSG_IDS = {
     "NAV_CONTROLLER_OUTPUT": mav.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
     "NAMED_VALUE_FLOAT": mav.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
 }
+#: the least battery the preflight lets a session start with [% of capacity, BATTERY_STATUS
+#: battery_remaining]. Assumed: the common LiPo practice of not discharging a pack below ~20 % of
+#: its capacity (the "80 % rule"); a trial lasts about a minute, so this only refuses to start on
+#: a nearly flat pack -- in flight the autopilot's own battery failsafes (BATT_LOW_*, BATT_CRT_*)
+#: act. A vehicle that reports no percentage (-1; a bench supply) passes.
+BATTERY_MIN_PERCENT = 20
 _EKF_NEEDED = mav.EKF_ATTITUDE | mav.EKF_VELOCITY_HORIZ | mav.EKF_POS_HORIZ_REL | mav.EKF_POS_VERT_ABS
 
 
@@ -63,7 +69,10 @@ def request_rates(link: Any, p: Any, wait: bool) -> list[str]:
     return failed
 
 
-def run_checks(rig: Any) -> list[Check]:
+def run_checks(rig: Any, connect_problem: str | None = None) -> list[Check]:
+    """One `Check` per item (module docstring). `connect_problem`: why `connect` stopped after the
+    link was open (a tunable the vehicle does not have, a firmware older than the profile maps):
+    `esm rig check` still shows every other row, and this one in "tunables readable"."""
     link, p = rig.link, rig.profile
     if link is None:
         return [Check("connection", False, "not connected (call connect first)")]
@@ -85,12 +94,14 @@ def run_checks(rig: Any) -> list[Check]:
                       "no EKF_STATUS_REPORT" if ekf is None else f"EKF flags 0x{ekf.flags:x}"))
     bat = _wait_for(link, "BATTERY_STATUS", 2.0) or link.last.get("SYS_STATUS")
     remaining = getattr(bat, "battery_remaining", -1) if bat is not None else None
-    rows.append(Check("battery", bat is not None and (remaining is None or remaining < 0 or remaining >= 20),
+    enough = remaining is None or remaining < 0 or remaining >= BATTERY_MIN_PERCENT
+    rows.append(Check("battery", bat is not None and enough,
                       "no BATTERY_STATUS/SYS_STATUS" if bat is None else
                       f"remaining {remaining} %" if remaining is not None and remaining >= 0 else "remaining unknown"))
     n_orig = len(rig.originals or {})
     rows.append(Check("tunables readable", rig.originals is not None and n_orig >= len(rig.tunables),
-                      f"{n_orig} parameters read, originals saved to {rig.run_dir / 'vehicle-params-original.json'}"))
+                      f"{n_orig} parameters read, originals saved to {rig.run_dir / 'vehicle-params-original.json'}"
+                      if rig.originals is not None else f"not read: {connect_problem or 'not connected'}"))
     rows.append(Check("mode allowed", mode in p.allowed_modes, f"{mode} (allowed: {', '.join(p.allowed_modes)})"))
     ext = _wait_for(link, "EXTENDED_SYS_STATE", 2.0)
     on_floor = ext is not None and ext.landed_state == mav.MAV_LANDED_STATE_ON_GROUND
@@ -127,8 +138,14 @@ def check_command(profile_path: Path, out: Path | None) -> int:
     rig = _open(profile_path)
     rig.set_run_context(RunContext(folder))
     try:
-        rig.connect(1, [0], flies=False)  # looks only: a vehicle found armed is left as it is
-        rows = run_checks(rig)
+        problem = None
+        try:
+            rig.connect(1, [0], flies=False)  # looks only: a vehicle found armed is left as it is
+        except RigError as exc:  # stopped after the link opened: the table still shows every row
+            if rig.link is None or not rig.link.connected:
+                raise
+            problem = str(exc).removeprefix(f"rig {rig.name}: ")
+        rows = run_checks(rig, problem)
     finally:
         rig.close()
     width = max(len(r.name) for r in rows)

@@ -67,6 +67,19 @@ _I = INDEX
 _N, _E, _H, _YAW, _ROLL, _PITCH = _I["n"], _I["e"], _I["h"], _I["yaw"], _I["roll"], _I["pitch"]
 _VN, _VE, _VV, _P, _Q = _I["vn"], _I["ve"], _I["vv"], _I["p"], _I["q"]
 _ROLL_SP, _PITCH_SP, _FITNESS = _I["roll_sp"], _I["pitch_sp"], _I["fitness"]
+#: wall time the blocking `reset()` (the flight to the start pose before `esm run --gains` flies)
+#: may take [s]. Assumed, a bound for a stuck reset, not a tuning value: the longest reset in the
+#: paper's arena -- take-off to reset_height, 1.8 m from a fence corner to the centre at a few
+#: dm/s, a LAND descent from 0.3 m at ArduCopter's LAND_SPEED default (50 cm/s) and the land
+#: detector's ~1 s -- takes well under 20 s; 120 s leaves a slow (lockstep on a loaded host)
+#: vehicle 6x that. The mission's own reset timeout bounds the resets between attempts.
+RESET_DEADLINE_S = 120.0
+#: wall time `abort()`/`close()` keep applying the termination action until the vehicle reports
+#: disarmed [s]. Assumed: landing from the top of mavlink-sim's fence (1.7 m) at LAND_SPEED 50 cm/s
+#: is ~3.4 s, plus ~1 s for the land detector and the disarm; 60 s is over 10x that for a vehicle
+#: slowed by lockstep on a loaded host, and still ends an exit path whose vehicle cannot land
+#: (then its own failsafes act; the originals are not restored while it is armed).
+MAKE_SAFE_TIMEOUT_S = 60.0
 
 
 def default_run_dir(profile_name: str) -> Path:
@@ -197,7 +210,7 @@ class MavlinkRig:
             self.log("resuming: this run folder took the vehicle and never handed it back, and it is armed: "
                      f"the termination action ({p.termination}) first")
             assert self.pilot is not None
-            self.pilot.make_safe(timeout_s=60.0)
+            self.pilot.make_safe(timeout_s=MAKE_SAFE_TIMEOUT_S)
             self._require_disarmed("resume")
             self.link.close()  # and fly on from a fresh connection, as every flight starts (a flight's
             self.link = self._open_link(key)  # numbers do not depend on what the link saw before it)
@@ -326,17 +339,18 @@ class MavlinkRig:
         self._loaded = values
 
     def reset(self, vehicles: np.ndarray) -> None:
-        """Fly back to the start pose, land and disarm (blocking; RigError after 120 s)."""
+        """Fly back to the start pose, land and disarm (blocking; RigError after RESET_DEADLINE_S)."""
         assert self.pilot is not None and self.pacer is not None
         self._take()
         self.pilot.begin_reset()
-        deadline = time.perf_counter() + 120.0
+        deadline = time.perf_counter() + RESET_DEADLINE_S
         self.pacer.label = "reset"
         while not self.pilot.reset_finished:
             self.pilot.drive(Activity.RESET, None)
             self.pacer.wait(self.tick_s)  # which reads the tick's telemetry
             if time.perf_counter() > deadline:
-                raise RigError("the vehicle did not get back to the start pose within 120 s", rig=self.name)
+                raise RigError(f"the vehicle did not get back to the start pose within {RESET_DEADLINE_S:g} s",
+                               rig=self.name)
         self.pilot.reset_finished = False
         self.pacer.restart()
 
@@ -622,7 +636,7 @@ class MavlinkRig:
         with holding_signals(self.log) as held:
             try:
                 if self.pilot is not None:
-                    self.pilot.make_safe(timeout_s=60.0)
+                    self.pilot.make_safe(timeout_s=MAKE_SAFE_TIMEOUT_S)
                 if not self.restore() and not self.link.armed:
                     self.hand_back()
             except Exception as exc:  # abort runs on exit paths: report, never mask the first error

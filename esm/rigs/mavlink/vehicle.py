@@ -271,7 +271,18 @@ def serve(rig_path: Path, listen: str, speedup: float, seed: int, signing_key_pa
     key = read_signing_key(signing_key_path) if signing_key_path else None
     rig = SimRig(profile_from_source(load_yaml(rig_path)))
     autopilot = SimAutopilot(rig, seed, posxy_source=6 if vision else 0)
-    vehicle = SimVehicle(autopilot, host, port, speedup=speedup, signing_key=key, lockstep=lockstep)
+    try:
+        vehicle = SimVehicle(autopilot, host, port, speedup=speedup, signing_key=key, lockstep=lockstep)
+    except OSError as exc:  # the port taken, or the host not an address of this machine
+        import errno
+
+        from esm.errors import EsmError
+
+        hint = ("another program listens there (a running esm sim-vehicle, or SITL?): stop it, or choose another "
+                "port (--listen tcp:127.0.0.1:0 picks a free one)" if exc.errno == errno.EADDRINUSE else
+                "give an address of this machine, e.g. tcp:127.0.0.1:5760")
+        raise EsmError(f"--listen tcp:{host}:{port}: cannot listen there ({exc.strerror or exc}); "
+                       f"hint: {hint}") from None
     import gc
 
     gc.collect()
