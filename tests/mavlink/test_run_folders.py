@@ -101,10 +101,9 @@ def test_a_run_started_with_relative_paths_restores_and_resumes_from_elsewhere(t
 
 def test_sim_vehicle_seed_and_connection_port_out_of_range_are_one_line(tmp_path: Path,
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as stop:  # before: OverflowError from the simulator's RNG
-        main(["sim-vehicle", "--seed", "99999999999999999999", "--listen", "tcp:127.0.0.1:0"])
-    assert stop.value.code == 2
-    assert "seed" in _one_line(capsys.readouterr().err)
+    # before: OverflowError from the simulator's RNG
+    assert main(["sim-vehicle", "--seed", "99999999999999999999", "--listen", "tcp:127.0.0.1:0"]) == 2
+    assert "--seed: expected a seed in 0..2**63-1" in _one_line(capsys.readouterr().err)
     bad = write_profile(tmp_path, 99999)  # before: accepted, then OverflowError "port must be 0-65535"
     assert main(["rig", "check", str(bad)]) == 2
     line = _one_line(capsys.readouterr().err)

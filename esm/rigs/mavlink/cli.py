@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from esm.cli_checks import seed
 from esm.errors import EsmError
+
+#: the seeds the simulator's RNGs take (as `esm run --seed`: esm.cli_checks.MAX_SEED)
+MAX_SEED = 2**63 - 1
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -18,7 +20,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     v.add_argument("--listen", default="tcp:127.0.0.1:5760", help="tcp:HOST:PORT (default tcp:127.0.0.1:5760; "
                                                                   "port 0 picks a free one)")
     v.add_argument("--speedup", type=float, default=1.0, help="sim time per wall time (default 1)")
-    v.add_argument("--seed", type=seed, default=0, help="noise, fan phase and start yaw of the simulated vehicle "
+    v.add_argument("--seed", type=int, default=0, help="noise, fan phase and start yaw of the simulated vehicle "
                                                        "(0..2**63-1)")
     v.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="MAVLink 2 signing key (32 bytes, 64 hex digits, or a passphrase); unsigned messages "
@@ -69,6 +71,9 @@ def resolve_profile(spec: str) -> Path:
 
 def _sim_vehicle(args: argparse.Namespace) -> int:
     from esm.rigs.mavlink.vehicle import serve
+
+    if not 0 <= args.seed <= MAX_SEED:
+        raise EsmError(f"--seed: expected a seed in 0..2**63-1, got {args.seed}")
     from esm.scheduling import Scheduling
 
     if (args.cpus is not None or args.lock_memory or args.cpu_latency is not None) and args.sched is None:
