@@ -133,6 +133,8 @@ def _open(profile_path: Path, files_from: Path | None = None) -> Any:
 
 
 def check_command(profile_path: Path, out: Path | None) -> int:
+    from esm.rigs.mavlink.rig import TunablesError
+
     name = profile_path.stem
     folder = out or Path("runs") / f"rig-check-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
     rig = _open(profile_path)
@@ -141,9 +143,7 @@ def check_command(profile_path: Path, out: Path | None) -> int:
         problem = None
         try:
             rig.connect(1, [0], flies=False)  # looks only: a vehicle found armed is left as it is
-        except RigError as exc:  # stopped after the link opened: the table still shows every row
-            if rig.link is None or not rig.link.connected:
-                raise
+        except TunablesError as exc:  # stopped after the link opened: the table still shows every row
             problem = str(exc).removeprefix(f"rig {rig.name}: ")
         rows = run_checks(rig, problem)
     finally:

@@ -82,6 +82,12 @@ RESET_DEADLINE_S = 120.0
 MAKE_SAFE_TIMEOUT_S = 60.0
 
 
+class TunablesError(RigError):
+    """The profile's tunables do not fit the vehicle (a parameter it lacks, a firmware older than
+    the profile maps): raised by `connect` once the link is open (`esm rig check` still prints
+    its table, the reason in the "tunables readable" row)."""
+
+
 def default_run_dir(profile_name: str) -> Path:
     """Where a rig flown outside an experiment keeps its files."""
     return Path("runs") / f"{profile_name}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -204,7 +210,7 @@ class MavlinkRig:
         try:  # the ones the run's gain space is named for, or refused before anything is read or written
             self.tunables = p.for_vehicle(self.version)
         except Exception as exc:
-            raise RigError(str(exc), rig=self.name) from None
+            raise TunablesError(str(exc), rig=self.name) from None
         resumed = self._took
         if resumed and self.link.armed:  # this folder flew it when its process died: land it first
             self.log("resuming: this run folder took the vehicle and never handed it back, and it is armed: "
@@ -584,7 +590,7 @@ class MavlinkRig:
             else:
                 values[name] = v
         if missing:
-            raise RigError(f"the vehicle has no parameter {', '.join(missing)} (firmware {self.version}); "
+            raise TunablesError(f"the vehicle has no parameter {', '.join(missing)} (firmware {self.version}); "
                            "the profile's tunables must name parameters it has", rig=self.name,
                            hint="check the profile's per-version names against the firmware")
         self.originals = values
