@@ -14,7 +14,7 @@ import pytest
 
 from esm.cli import main
 from esm.rigs.mavlink import custody
-from esm.rigs.mavlink.rig import ORIGINALS
+from esm.rigs.mavlink.originals import ORIGINALS
 from tests.mavlink.conftest import ROOT, Vehicle, write_profile
 
 os.environ.setdefault("MAVLINK20", "1")

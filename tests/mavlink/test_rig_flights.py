@@ -24,8 +24,9 @@ from esm.mission.yamlsrc import load_yaml
 from esm.rigs.base import RunContext
 from esm.rigs.mavlink.autopilot import PARAM_NAMES
 from esm.rigs.mavlink.link import VehicleLink
+from esm.rigs.mavlink.originals import ORIGINALS
 from esm.rigs.mavlink.pacing import CATCH_UP_TICKS
-from esm.rigs.mavlink.rig import ORIGINALS, MavlinkRig
+from esm.rigs.mavlink.rig import MavlinkRig
 from tests.mavlink.conftest import FREE_SPEEDUP, ROOT, OnEnter, Proxy, Vehicle, sigint_default, write_profile
 
 

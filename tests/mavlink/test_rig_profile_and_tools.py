@@ -18,8 +18,9 @@ from esm.errors import EsmError, RigError
 from esm.mission.yamlsrc import load_yaml
 from esm.rigs.base import RunContext
 from esm.rigs.mavlink.geofence import Fence
+from esm.rigs.mavlink.originals import ORIGINALS
 from esm.rigs.mavlink.profile import load_profile
-from esm.rigs.mavlink.rig import ORIGINALS, MavlinkRig
+from esm.rigs.mavlink.rig import MavlinkRig
 from esm.rigs.mavlink.wire import FirmwareVersion
 from tests.mavlink.conftest import ROOT, Vehicle, write_profile
 

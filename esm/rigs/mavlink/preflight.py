@@ -133,7 +133,7 @@ def _open(profile_path: Path, files_from: Path | None = None) -> Any:
 
 
 def check_command(profile_path: Path, out: Path | None) -> int:
-    from esm.rigs.mavlink.rig import TunablesError
+    from esm.rigs.mavlink.rig_params import TunablesError
 
     name = profile_path.stem
     folder = out or Path("runs") / f"rig-check-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
