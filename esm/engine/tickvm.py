@@ -27,7 +27,7 @@ import numpy as np
 
 from esm.angles import wrap_nearest
 from esm.jit import hot
-from esm.mission.guardvm import holds, holds_fast
+from esm.mission.guardvm import first_ranked
 from esm.signals import INDEX
 
 _T_MISSION, _T_ATTEMPT, _T_STATE = INDEX["t_mission"], INDEX["t_attempt"], INDEX["t_state"]
@@ -89,22 +89,10 @@ def first_holding(values: np.ndarray, entered_at: np.ndarray, leaf: np.ndarray, 
         t_state = values[_T_STATE, v]
         if running[v]:
             lf = leaf[v] if leaf[v] >= 0 else 0
-            ranked = order[lf]
-            for r in range(len(ranked)):
-                p = ranked[r]
-                if p < 0:
-                    break
-                if event_mask[p] != 0:
-                    ok = (events[v] & event_mask[p]) != 0
-                else:
-                    values[_T_STATE, v] = now + _EPS_S - entered_at[v, depth[p]]
-                    if fast_n[p] != 0:
-                        ok = holds_fast(fast[p], fast_n[p], values, v)
-                    else:
-                        ok = holds(ops, args, starts[p], starts[p + 1], values, v, stack)
-                if ok:
-                    fired[v] = p
-                    count += 1
-                    break
+            p = first_ranked(order[lf], values, v, _T_STATE, events[v], now + _EPS_S, entered_at, v, ops,
+                             args, starts, depth, event_mask, fast, fast_n, stack)
+            if p >= 0:
+                fired[v] = p
+                count += 1
         values[_T_STATE, v] = now + _EPS_S - entered_at[v, last_depth] if last_depth >= 0 else t_state
     return count

@@ -185,3 +185,31 @@ def screen_passes(rows: np.ndarray, bounds: np.ndarray, count: int, values: np.n
         if not (lo < x and x < hi):
             return False
     return True
+
+
+@hot(nogil=True, forceinline=True)
+def first_ranked(ranked: np.ndarray, values: np.ndarray, col: int, t_row: int, ev: int, t_eps: float,
+                 entered_at: np.ndarray, v: int, ops: np.ndarray, args: np.ndarray, starts: np.ndarray,
+                 depth: np.ndarray, event_mask: np.ndarray, fast: np.ndarray, fast_n: np.ndarray,
+                 stack: np.ndarray) -> int:
+    """The first transition of `ranked` (local ids in precedence order, -1 ends it) that holds for
+    the vehicle in column `col` of `values`, or -1. An event transition holds when its mask meets
+    `ev`; before a guard is evaluated its `t_state` (row `t_row`) is set to `t_eps` (engine time
+    + epsilon) [s] minus vehicle `v`'s entry time into the guard's state (`entered_at[v, depth]`).
+    Shared by the compiled sim pipeline and the engine's compiled per-tick path."""
+    for r in range(len(ranked)):
+        p = ranked[r]
+        if p < 0:
+            break
+        if event_mask[p] != 0:
+            ok = (ev & event_mask[p]) != 0
+        else:
+            values[t_row, col] = t_eps - entered_at[v, depth[p]]
+            if fast_n[p] != 0:
+                ok = holds_fast(fast[p], fast_n[p], values, col)
+            else:
+                ok = holds(ops, args, starts[p], starts[p + 1], values, col, stack)
+        if ok:
+            return p
+    return -1
+

@@ -25,7 +25,7 @@ import numpy as np
 
 from esm.angles import wrap_nearest
 from esm.jit import hot
-from esm.mission.guardvm import holds, holds_fast, screen_passes
+from esm.mission.guardvm import first_ranked, screen_passes
 from esm.mission.program import CompiledProgram
 from esm.rigs.sim import layout as L
 from esm.rigs.sim.kernel import W, tick_blocks
@@ -113,22 +113,8 @@ def _first_holding(values: np.ndarray, i: int, v: int, ev: int, t: float, lf: in
     at engine time t [s] in leaf lf; returns the local id of the first transition that holds, or
     -1. When the leaf's screen passed (`quiet`), only the guards it does not cover (`rest`) are
     evaluated: the others are then known to be false (`esm.mission.screen`)."""
-    ranked = rest[lf] if quiet else order[lf]
-    for r in range(len(ranked)):
-        p = ranked[r]
-        if p < 0:
-            break
-        if event_mask[p] != 0:
-            ok = (ev & event_mask[p]) != 0
-        else:
-            values[_T_STATE_ROW, i] = t + _EPS_S - entered_at[v, depth[p]]
-            if fast_n[p] != 0:
-                ok = holds_fast(fast[p], fast_n[p], values, i)
-            else:
-                ok = holds(ops, args, starts[p], starts[p + 1], values, i, stack)
-        if ok:
-            return p
-    return -1
+    return first_ranked(rest[lf] if quiet else order[lf], values, i, _T_STATE_ROW, ev, t + _EPS_S, entered_at,
+                        v, ops, args, starts, depth, event_mask, fast, fast_n, stack)
 
 
 @hot(nogil=True)
