@@ -40,8 +40,11 @@ def test_misses_are_attributed_overrun_or_late_wakeup() -> None:
 
 def test_host_baseline_counts_what_the_pacer_alone_misses() -> None:
     got = host_baseline(50, DT_S)
-    assert got["ticks"] == 50 and got["overruns"] == 0  # no work: a miss can only be the host's
-    assert got["deadline_misses"] == got["late_wakeups"] and got["max_late_ms"] >= 0.0
+    # no work, so any miss is the host's; on a VM even an "overrun" can be (host time billed to the
+    # thread as CPU: 2 of 50 ticks in one fresh-clone CI run, docs/performance.md) -- so the
+    # baseline is checked for its accounting, not for a miss-free host
+    assert got["ticks"] == 50 and got["max_late_ms"] >= 0.0
+    assert got["deadline_misses"] == got["overruns"] + got["late_wakeups"] <= got["ticks"]
 
 
 @needs_fifo
